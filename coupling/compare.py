@@ -1,0 +1,70 @@
+"""Comparison of a multiscale biaxial run with the pure-DEM biaxial test of its RVE.
+
+Deviation measures (over the multiscale rows, the reference interpolated at
+their axial strains): RMS of (q/p)_FEM - (q/p)_DEM relative to the RMS of
+(q/p)_DEM, and the largest absolute difference of volumetric strain.
+"""
+import os
+import shutil
+
+import numpy as np
+from mpi4py import MPI
+
+from .run import read_csv
+from .rve_files import prepared_rve, yade_rve
+
+
+def deviations(ms, ref):
+    """(relative RMS of q/p, max abs volumetric-strain difference) of multiscale vs reference columns."""
+    ea, er = -ms["axial_strain"], -ref["axial_strain"]
+    order = np.argsort(er)
+    keep = ea <= er.max() + 1e-12
+    ratio_ref = np.interp(ea[keep], er[order], (ref["q"] / ref["p"])[order])
+    ev_ref = np.interp(ea[keep], er[order], ref["volumetric_strain"][order])
+    ratio = (ms["q"] / ms["p"])[keep]
+    rms = np.sqrt(np.mean((ratio - ratio_ref) ** 2)) / np.sqrt(np.mean(ratio_ref ** 2))
+    return float(rms), float(np.max(np.abs(ms["volumetric_strain"][keep] - ev_ref)))
+
+
+def against_reference(args, title):
+    """Run the pure-DEM reference (rank 0), write reference.csv and response.png, print deviations."""
+    if MPI.COMM_WORLD.rank != 0:
+        return None
+    out = os.path.abspath(args.out)
+    ms = read_csv(os.path.join(out, "response.csv"))
+    strain = abs(ms["axial_strain"][-1])
+    rve = prepared_rve(args.particles, args.pressure, args.seed)
+    ref_dir = os.path.join(out, "work", "reference")
+    yade_rve("reference", "--rve", rve, "--test", "biaxial", "--pressure", args.pressure, "--axial-strain",
+             strain, "--strain-per-step", args.dem_strain_rate, "--out", ref_dir,
+             log=os.path.join(out, "logs", "reference.log"))
+    shutil.copyfile(os.path.join(ref_dir, "response.csv"), os.path.join(out, "reference.csv"))
+    ref = read_csv(os.path.join(out, "reference.csv"))
+    rms, dev_ev = deviations(ms, ref)
+    print(f"{title} vs pure DEM to axial strain {strain:.4f}: q/p RMS deviation {100 * rms:.2f} %, "
+          f"largest volumetric-strain difference {100 * dev_ev:.3f} % (absolute)")
+    plot(ms, ref, os.path.join(out, "response.png"), title)
+    return rms, dev_ev
+
+
+def plot(ms, ref, path, title):
+    """Stress ratio and volumetric strain against axial strain (compression positive), like Fig. 4."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+    for data, style, label in ((ms, "o-", "multiscale FEM x DEM"), (ref, "-", "pure DEM (one RVE)")):
+        ax[0].plot(-100 * data["axial_strain"], data["q"] / data["p"], style, ms=3, label=label)
+        ax[1].plot(-100 * data["axial_strain"], 100 * data["volumetric_strain"], style, ms=3, label=label)
+    ax[0].set_ylabel("q / p = (s1 - s3) / ((s1 + s3) / 2)")
+    ax[1].set_ylabel("volumetric strain (%), dilation positive")
+    for a in ax:
+        a.set_xlabel("axial strain (%), compression positive")
+        a.grid(alpha=0.3)
+    ax[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)

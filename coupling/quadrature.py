@@ -1,0 +1,87 @@
+"""Quadrature-point fields: all dolfinx plumbing between the FEM and a Gauss-point material.
+
+A :class:`QuadratureMap` owns the quadrature spaces of stress (Voigt
+[sxx, syy, sxy], Pa) and tangent (3x3, engineering shear), the compiled
+expression of the displacement gradient at the Gauss points, and the stable
+Gauss-point identities ``(original cell index, point index)``.  A material
+(an RVE farm) sees only numpy arrays in the order of ``gps``.
+"""
+import basix
+import numpy as np
+import ufl
+from dolfinx import fem
+from petsc4py import PETSc
+
+
+def strain_voigt(w):
+    """UFL engineering strain [exx, eyy, 2exy] of a vector field w."""
+    return ufl.as_vector([w[0].dx(0), w[1].dx(1), w[0].dx(1) + w[1].dx(0)])
+
+
+class QuadratureMap:
+    """Stress and tangent in quadrature spaces of ``degree`` on the mesh of space V."""
+
+    def __init__(self, V, degree):
+        msh = V.mesh
+        self.mesh, self.degree = msh, degree
+        cell = msh.ufl_cell()
+        self.S = fem.FunctionSpace(msh, ufl.VectorElement("Quadrature", cell, degree=degree, dim=3,
+                                                          quad_scheme="default"))
+        self.T = fem.FunctionSpace(msh, ufl.TensorElement("Quadrature", cell, degree=degree, shape=(3, 3),
+                                                          quad_scheme="default"))
+        self.stress, self.tangent = fem.Function(self.S, name="stress"), fem.Function(self.T, name="tangent")
+        self.points, self.weights = basix.make_quadrature(
+            getattr(basix.CellType, msh.topology.cell_type.name), degree)
+        self.nq = self.points.shape[0]
+        tdim = msh.topology.dim
+        self.n_own = msh.topology.index_map(tdim).size_local
+        self.cells = np.arange(self.n_own, dtype=np.int32)
+        self.gps = np.column_stack([np.repeat(msh.topology.original_cell_index[: self.n_own], self.nq),
+                                    np.tile(np.arange(self.nq), self.n_own)]).astype(np.int64)
+        self.dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": degree,
+                                                          "quadrature_scheme": "default"})
+        self._field = fem.Function(V)
+        self._grad = fem.Expression(ufl.grad(self._field), self.points)
+
+    @property
+    def n(self):
+        """Number of Gauss points owned by this rank."""
+        return self.n_own * self.nq
+
+    def gradient(self, w):
+        """d w / d x at the owned Gauss points, (n, 2, 2) with [i, j] = dw_i/dx_j."""
+        self._field.x.array[:] = w.x.array
+        return self._grad.eval(self.cells).reshape(-1, 2, 2)
+
+    def set(self, stress, tangent):
+        """Store (n, 3) stress and (n, 3, 3) tangent in the quadrature functions (ghosts updated)."""
+        self.stress.x.array[: self.n * 3] = np.asarray(stress).ravel()
+        self.tangent.x.array[: self.n * 9] = np.asarray(tangent).ravel()
+        self.stress.x.scatter_forward()
+        self.tangent.x.scatter_forward()
+
+    def cell_mean(self, values):
+        """Mean over each owned cell's Gauss points, weighted by the quadrature weights: (n, ...) -> (n_own, ...)."""
+        v = np.asarray(values).reshape((self.n_own, self.nq) + np.shape(values)[1:])
+        w = self.weights / self.weights.sum()
+        return np.tensordot(w, v, axes=([0], [1]))
+
+
+def cell_function(V0, values, name):
+    """A DG0 function on space V0 with one value per owned cell (ghosts updated)."""
+    f = fem.Function(V0, name=name)
+    bs = V0.dofmap.index_map_bs
+    n_own = len(values)
+    dofs = V0.dofmap.list.array[:n_own]
+    f.x.array[(dofs[:, None] * bs + np.arange(bs)).ravel()] = np.asarray(values, float).reshape(n_own, -1).ravel()
+    f.x.scatter_forward()
+    return f
+
+
+def assemble_sum(comm, value):
+    """Sum of a float over all ranks."""
+    from mpi4py import MPI
+    return comm.allreduce(float(value), op=MPI.SUM)
+
+
+__all__ = ["QuadratureMap", "strain_voigt", "cell_function", "assemble_sum", "PETSc"]

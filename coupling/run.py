@@ -1,0 +1,233 @@
+"""A multiscale run from start to end: options, progress, outputs (response.csv, fields.xdmf).
+
+Output folder contents:
+
+* ``response.csv``: one row per converged load step (strains, boundary stresses,
+  p, q, Newton iterations, residual, wall seconds, mean micro state);
+* ``config.json``: the full configuration and software versions;
+* ``fields.xdmf`` + ``.h5``: time series of the displacement (nodal) and cell
+  fields (stress tensor, p, q, void ratio, accumulated deviatoric strain,
+  mean particle rotation, coordination number, fabric anisotropy);
+* ``states/step_K/``: converged RVE states (.xml.bz2) every ``checkpoint_every`` steps;
+* ``logs/``: worker logs.
+"""
+import argparse
+import csv
+import json
+import os
+import platform
+import shutil
+import sys
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from .farms import BACKENDS, make_farm
+from yade_rve.files import atomic_write_text
+from .solver import MultiscaleSolver, NewtonOptions, NonConvergence
+
+RESPONSE_COLUMNS = ("step", "axial_strain", "lateral_strain", "volumetric_strain", "sxx", "syy", "p", "q",
+                    "iterations", "residual", "correction", "cuts", "wall_seconds", "dem_steps",
+                    "void_ratio", "coordination", "rotation", "sliding")
+
+
+def add_common_options(ap, steps, strain, mesh, particles):
+    """Options shared by the demos; defaults are each demo's quick run."""
+    ap.add_argument("--out", default="out", help="output folder")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    ap.add_argument("--mesh", nargs=2, type=int, default=mesh, metavar=("NX", "NY"))
+    ap.add_argument("--particles", type=int, default=particles, help="discs per RVE")
+    ap.add_argument("--seed", type=int, default=1, help="packing seed")
+    ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
+    ap.add_argument("--steps", type=int, default=steps, help="load steps")
+    ap.add_argument("--strain-per-step", type=float, default=strain, help="axial strain per load step")
+    ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
+    ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
+    ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
+    ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
+    ap.add_argument("--rtol", type=float, default=1e-3, help="relative residual tolerance")
+    ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
+    ap.add_argument("--max-iter", type=int, default=15)
+    ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (0: never)")
+    ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
+    return ap
+
+
+def validate(args):
+    """Check every option before any computation; exit 2 with a message naming the bad one."""
+    def bad(name, msg):
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"error: {name}: {msg}", file=sys.stderr)
+        sys.exit(2)
+    if args.mesh[0] < 1 or args.mesh[1] < 1:
+        bad("--mesh", f"needs at least one element in each direction, got {args.mesh}")
+    if args.particles < 10:
+        bad("--particles", f"at least 10 discs per RVE, got {args.particles}")
+    for name in ("pressure", "strain_per_step", "dem_strain_rate", "rtol", "utol"):
+        if not getattr(args, name) > 0:
+            bad("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
+    if args.steps < 1:
+        bad("--steps", f"must be at least 1, got {args.steps}")
+    if args.relax is not None and not args.relax > 0:
+        bad("--relax", f"must be positive, got {args.relax}")
+    if args.backend not in BACKENDS:
+        bad("--backend", f"unknown backend {args.backend!r}; choose one of {', '.join(BACKENDS)}")
+    if args.workers is not None and args.workers < 1:
+        bad("--workers", f"must be at least 1, got {args.workers}")
+    if args.max_iter < 1:
+        bad("--max-iter", f"must be at least 1, got {args.max_iter}")
+    out = os.path.abspath(args.out)
+    if os.path.exists(out) and os.listdir(out) and not args.overwrite:
+        bad("--out", f"{out} exists and is not empty; use --overwrite to replace it")
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        bad("--out", f"folder {parent} is missing or not writable")
+    if args.workers is None:
+        args.workers = max(1, (os.cpu_count() or 1) // MPI.COMM_WORLD.size)
+
+
+def versions():
+    import dolfinx
+    v = dict(python=sys.version.split()[0], dolfinx=dolfinx.__version__, numpy=np.__version__,
+             platform=platform.platform(), mpi_ranks=MPI.COMM_WORLD.size)
+    try:
+        v["yade"] = open("/usr/share/doc/yade/changelog.Debian.gz", "rb") and "2023.02a (Debian)"
+    except OSError:
+        v["yade"] = "unknown"
+    return v
+
+
+def deviatoric_increment(dH):
+    """Deviatoric strain increment sqrt((dexx - deyy)^2 + (2 dexy)^2) of (n, 2, 2) gradients (e1 - e3)."""
+    e = 0.5 * (dH + np.swapaxes(dH, 1, 2))
+    return np.sqrt((e[:, 0, 0] - e[:, 1, 1]) ** 2 + 4 * e[:, 0, 1] ** 2)
+
+
+class FieldWriter:
+    """fields.xdmf: the initial mesh, the total displacement (warp by it in ParaView) and DG0 cell fields."""
+
+    def __init__(self, solver, path):
+        from dolfinx import fem, io
+        self.solver, self.fem = solver, fem
+        self.V0 = fem.FunctionSpace(solver.msh, ("DG", 0))
+        self.T0 = fem.TensorFunctionSpace(solver.msh, ("DG", 0))
+        self.file = io.XDMFFile(solver.comm, path, "w")
+        self.file.write_mesh(solver.msh)
+
+    def write(self, t, cells):
+        from .quadrature import cell_function
+        self.file.write_function(self.solver.u, t)
+        for name, values in cells.items():
+            space = self.T0 if np.ndim(values) > 1 else self.V0
+            self.file.write_function(cell_function(space, values, name), t)
+
+    def close(self):
+        self.file.close()
+
+
+def run(specimen, args, title):
+    """Run the multiscale problem of ``specimen`` with the demo's options; return the response rows."""
+    from .rve_files import prepared_rve
+    comm = MPI.COMM_WORLD
+    out = os.path.abspath(args.out)
+    if comm.rank == 0:
+        if os.path.exists(out) and args.overwrite:
+            shutil.rmtree(out)
+        os.makedirs(os.path.join(out, "logs"), exist_ok=True)
+    comm.barrier()
+    log = print if comm.rank == 0 else (lambda *a, **k: None)
+    rve = prepared_rve(args.particles, args.pressure, args.seed) if comm.rank == 0 else None
+    rve = comm.bcast(rve, root=0)
+    config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
+    if comm.rank == 0:
+        atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
+    work = os.path.join(out, "work", f"rank{comm.rank}")
+
+    def farm_factory(gps):
+        return make_farm(args.backend, gps, rve, args.workers, args.dem_strain_rate, args.relax, work)
+
+    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter)
+    log(f"{title}: {args.mesh[0]} x {args.mesh[1]} elements, {args.particles}-disc RVEs, backend "
+        f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps")
+    t_start = time.perf_counter()
+    solver = MultiscaleSolver(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
+                              specimen.loads(), options=opts, log=log)
+    n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
+    log(f"  {n_gp} Gauss points; set-up {time.perf_counter() - t_start:.1f} s")
+    fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))
+    acc_dev = np.zeros(solver.q.n)
+    rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
+                 wall_seconds=0.0, dem_steps=0)]
+    fields.write(0.0, cell_fields(solver, np.zeros(solver.q.n), None))
+    try:
+        for k in range(1, args.steps + 1):
+            t0 = time.perf_counter()
+            log(f"  load step {k}/{args.steps}")
+            dH = None
+            rep = solver.step()
+            dH = solver.q.gradient(solver.du)
+            acc_dev += deviatoric_increment(dH)
+            micro = solver.micro
+            resp = specimen.response(solver)
+            row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
+                       correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0,
+                       dem_steps=0)
+            for key in ("void_ratio", "coordination", "rotation", "sliding"):
+                row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
+            rows.append(row)
+            fields.write(float(k), cell_fields(solver, acc_dev, micro))
+            if args.checkpoint_every and (k % args.checkpoint_every == 0 or k == args.steps):
+                solver.farm.save_states(os.path.join(out, "states", f"step_{k}"))
+            if comm.rank == 0:
+                write_response(os.path.join(out, "response.csv"), rows)
+            elapsed = time.perf_counter() - t_start
+            log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
+                f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; axial strain {resp['axial_strain']:.4f}, "
+                f"q/p {resp['q'] / resp['p']:.3f}; about {elapsed / k * (args.steps - k):.0f} s left", flush=True)
+    except NonConvergence as e:
+        log(f"error: {e}", file=sys.stderr)
+        fields.close()
+        solver.close()
+        sys.exit(3)
+    fields.close()
+    solver.close()
+    log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
+    return rows
+
+
+def cell_fields(solver, acc_dev, micro):
+    """Cell averages of the Gauss-point quantities for fields.xdmf."""
+    q = solver.q
+    s = q.cell_mean(solver.stress_conv)
+    tensor = np.column_stack([s[:, 0], s[:, 2], s[:, 2], s[:, 1]])
+    p = -(s[:, 0] + s[:, 1]) / 2
+    qq = np.sqrt((s[:, 0] - s[:, 1]) ** 2 + 4 * s[:, 2] ** 2)
+    out = {"stress": tensor, "p": p, "q": qq, "deviatoric_strain": q.cell_mean(acc_dev)}
+    names = {"void_ratio": "void_ratio", "rotation": "particle_rotation", "coordination": "coordination",
+             "anisotropy": "fabric_anisotropy"}
+    for key, name in names.items():
+        out[name] = q.cell_mean(micro[key]) if micro is not None else np.zeros(q.n_own)
+    return out
+
+
+def write_response(path, rows):
+    """Rewrite response.csv atomically with all rows so far."""
+    import io
+    buf = io.StringIO()
+    cols = list(RESPONSE_COLUMNS)
+    w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def read_csv(path):
+    """Columns of a CSV file as numpy arrays (empty cells as NaN)."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
+
+
+__all__ = ["add_common_options", "validate", "run", "read_csv", "argparse"]

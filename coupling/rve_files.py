@@ -1,0 +1,40 @@
+"""Prepared RVE files and pure-DEM reference runs, made by the YADE side in subprocesses.
+
+The coupling never imports YADE: it calls ``python -m yade_rve ...`` with
+Debian's interpreter (the one running dolfinx) and reads the files it writes.
+"""
+import os
+import subprocess
+import sys
+
+from .farms import ROOT, worker_env
+
+
+def cache_dir():
+    """Folder of prepared RVEs ($FEMXDEM_CACHE, default ~/.cache/femxdem)."""
+    d = os.environ.get("FEMXDEM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "femxdem")
+    os.makedirs(d, exist_ok=True)
+    return d
+
+
+def yade_rve(*args, log=None):
+    """Run ``python -m yade_rve ARGS``; raise RuntimeError with its output if it fails."""
+    proc = subprocess.run([sys.executable, "-m", "yade_rve", *map(str, args)], env=worker_env(), cwd=ROOT,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if log:
+        with open(log, "a") as f:
+            f.write(proc.stdout)
+    if proc.returncode != 0:
+        raise RuntimeError(f"python -m yade_rve {' '.join(map(str, args))} failed ({proc.returncode}):\n"
+                           + proc.stdout[-3000:])
+    return proc.stdout
+
+
+def prepared_rve(particles, pressure, seed=1, loose=False):
+    """Path of a prepared RVE with these parameters, preparing it once into the cache."""
+    kind = "loose" if loose else "dense"
+    path = os.path.join(cache_dir(), f"rve_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
+    if not os.path.exists(path):
+        yade_rve("prepare", "--particles", particles, "--pressure", pressure, "--seed", seed,
+                 *(["--loose"] if loose else []), "--out", path)
+    return path

@@ -1,0 +1,328 @@
+"""The multiscale Newton solver: the paper's procedure II (a) to (f) on dolfinx 0.5.2.
+
+Unknown per load step: the displacement increment ``du`` from the last
+converged configuration (updated Lagrangian: the mesh is moved by the
+converged increment at the end of each step; stresses are Cauchy).  Every
+iteration sends each RVE the whole step's gradient increment d(du)/dx and
+the RVE restarts from its converged state; at convergence the trials are
+committed.  A step that does not converge is cut (halved) and retried; the
+run stops with :class:`NonConvergence` after ``max_cuts`` cuts, never
+accepting an unconverged step.  Units SI, forces per unit thickness (N/m),
+tension positive.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+from dolfinx import fem, mesh as dmesh
+import dolfinx.fem.petsc  # noqa: F401
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from .quadrature import QuadratureMap, strain_voigt
+
+
+class NonConvergence(RuntimeError):
+    """A load step failed to converge even after the allowed step cuts."""
+
+
+@dataclass
+class Dirichlet:
+    """Displacement component ``component`` on boundary ``where`` moves by ``per_step`` (m) each full step."""
+    where: str
+    component: int
+    per_step: float = 0.0
+
+
+@dataclass
+class Pressure:
+    """Normal pressure (Pa, compression positive) on boundary ``where``, on the current configuration."""
+    where: str
+    value: float
+
+
+@dataclass
+class Traction:
+    """Traction vector (Pa) on boundary ``where``."""
+    where: str
+    value: tuple
+
+
+@dataclass
+class NewtonOptions:
+    """Tolerances: relative residual (to the internal/reaction force scale) and relative correction."""
+    rtol: float = 1e-3
+    utol: float = 1e-2
+    max_iter: int = 15
+    max_cuts: int = 4
+    acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
+    verbose: bool = True
+
+
+@dataclass
+class StepReport:
+    iterations: int
+    residual: float
+    correction: float
+    fraction: float
+    seconds: float
+    cuts: int
+    history: list = field(default_factory=list)
+
+
+class MultiscaleSolver:
+    """Quadrature-space multiscale problem on ``msh`` with boundaries ``boundaries`` {name: marker(x)}.
+
+    ``farm`` evaluates the owned Gauss points (see :mod:`coupling.farms`);
+    ``element`` is ("CG", 1), ("CG", 2) or ("S", 2); ``qdegree`` the quadrature degree.
+    """
+
+    def __init__(self, msh, boundaries, farm_factory, bcs, loads=(), element=("CG", 1), qdegree=2,
+                 options=None, log=print):
+        self.msh, self.comm = msh, msh.comm
+        self.options = options or NewtonOptions()
+        self.log = log if self.comm.rank == 0 else (lambda *a, **k: None)
+        self.V = fem.VectorFunctionSpace(msh, element)
+        self.q = QuadratureMap(self.V, qdegree)
+        self.farm = farm_factory(self.q.gps)
+        tdim, fdim = msh.topology.dim, msh.topology.dim - 1
+        msh.topology.create_connectivity(fdim, tdim)
+        msh.topology.create_connectivity(0, tdim)
+        self.facets = {name: dmesh.locate_entities_boundary(msh, fdim, m) for name, m in boundaries.items()}
+        self.vertices = {name: dmesh.locate_entities_boundary(msh, 0, m) for name, m in boundaries.items()}
+        self.du, self.u = fem.Function(self.V, name="increment"), fem.Function(self.V, name="displacement")
+        self.ddu = fem.Function(self.V)
+        # Dirichlet conditions on step increments, one Constant per condition
+        self.bc_specs, self.bc_values, self.bcs = list(bcs), [], []
+        for bc in self.bc_specs:
+            sub = self.V.sub(bc.component)
+            dofs = self._dofs(bc.where, sub)
+            c = fem.Constant(msh, PETSc.ScalarType(0.0))
+            self.bc_values.append(c)
+            self.bcs.append(fem.dirichletbc(c, dofs, sub))
+        # forms: residual = internal - external; Jacobian from the quadrature tangent
+        v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        facet_tags = self._facet_tags([ld.where for ld in loads])
+        ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
+        n = ufl.FacetNormal(msh)
+        ext = 0
+        for ld in loads:
+            tag = self._tag_of[ld.where]
+            t = -ld.value * n if isinstance(ld, Pressure) else ufl.as_vector(ld.value)
+            ext += ufl.inner(t, v) * ds(tag)
+        dx = self.q.dx
+        self.f_int = fem.form(ufl.inner(self.q.stress, strain_voigt(v)) * dx)
+        self.F = fem.form(ufl.inner(self.q.stress, strain_voigt(v)) * dx - ext) if loads else self.f_int
+        self.f_ext = fem.form(ext) if loads else None
+        self.J = fem.form(ufl.inner(ufl.dot(self.q.tangent, strain_voigt(w)), strain_voigt(v)) * dx)
+        self.A = fem.petsc.create_matrix(self.J)
+        self.b = fem.petsc.create_vector(self.F)
+        self.ksp = PETSc.KSP().create(self.comm)
+        self.ksp.setOperators(self.A)
+        self.ksp.setType("preonly")
+        self.ksp.getPC().setType("lu")
+        self.ksp.getPC().setFactorSolverType("mumps")
+        self._geometry_dofs = self._geometry_to_dofs()
+        self.step_count = 0
+        # initial stress and tangent: the converged RVEs under a zero increment
+        stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
+        self.farm.revert()
+        self.q.set(stress, tangent)
+        self.stress_conv, self.tangent_conv = stress, tangent
+        self.micro = None
+
+    # -- set-up helpers ---------------------------------------------------
+    def _dofs(self, where, sub):
+        """Dofs of subspace ``sub`` on boundary ``where`` (a name starting "point:" selects vertices only)."""
+        if where.startswith("point:"):
+            return fem.locate_dofs_topological(sub, 0, self.vertices[where])
+        return fem.locate_dofs_topological(sub, self.msh.topology.dim - 1, self.facets[where])
+
+    def _facet_tags(self, names):
+        self._tag_of = {}
+        idx, val = [], []
+        for i, name in enumerate(dict.fromkeys(names), start=1):
+            self._tag_of[name] = i
+            idx.append(self.facets[name])
+            val.append(np.full(len(self.facets[name]), i, dtype=np.int32))
+        if not idx:
+            idx, val = [np.zeros(0, np.int32)], [np.zeros(0, np.int32)]
+        idx, val = np.concatenate(idx), np.concatenate(val)
+        order = np.argsort(idx)
+        return dmesh.meshtags(self.msh, self.msh.topology.dim - 1, idx[order].astype(np.int32), val[order])
+
+    def _geometry_to_dofs(self):
+        """For each geometry node, the block index of the displacement dof at it (vertex-matching)."""
+        gdm = self.msh.geometry.dofmap
+        dm = self.V.dofmap
+        n_nodes = self.msh.geometry.x.shape[0]
+        node_dof = np.full(n_nodes, -1, dtype=np.int64)
+        ncell = self.msh.topology.index_map(self.msh.topology.dim).size_local + \
+            self.msh.topology.index_map(self.msh.topology.dim).num_ghosts
+        nverts = gdm.links(0).size
+        for c in range(ncell):
+            node_dof[gdm.links(c)] = dm.cell_dofs(c)[:nverts]
+        return node_dof
+
+    # -- boundary measures --------------------------------------------------
+    def boundary_force(self, where, component):
+        """Resultant internal force (N/m) in ``component`` over the nodes of boundary ``where``.
+
+        On a Dirichlet boundary this is the reaction; on a loaded one it equals the load at convergence.
+        """
+        vec = fem.petsc.assemble_vector(self.f_int)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        dofs = self._dofs(where, self.V.sub(component))
+        n_owned = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+        with vec.localForm() as loc:
+            a = loc.array_r
+            total = a[dofs[dofs < n_owned]].sum()
+        return self.comm.allreduce(float(total), op=MPI.SUM)
+
+    def boundary_mean(self, where, component):
+        """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
+        x = self.msh.geometry.x
+        verts = self.vertices[where]
+        n_own = self.msh.topology.index_map(0).size_local
+        own = verts[verts < n_own]
+        # vertex -> geometry node: through the cell connectivity of the (vertex-matching) geometry
+        vnode = self._vertex_nodes()
+        s = self.comm.allreduce(float(x[vnode[own], component].sum()), op=MPI.SUM)
+        n = self.comm.allreduce(len(own), op=MPI.SUM)
+        return s / max(n, 1)
+
+    def _vertex_nodes(self):
+        if not hasattr(self, "_vnode"):
+            tdim = self.msh.topology.dim
+            c2v = self.msh.topology.connectivity(tdim, 0)
+            gdm = self.msh.geometry.dofmap
+            vnode = np.zeros(self.msh.topology.index_map(0).size_local + self.msh.topology.index_map(0).num_ghosts,
+                             dtype=np.int64)
+            for c in range(c2v.num_nodes):
+                vs = c2v.links(c)
+                vnode[vs] = gdm.links(c)[: len(vs)]
+            self._vnode = vnode
+        return self._vnode
+
+    def area(self):
+        """Current area of the domain (m^2)."""
+        one = fem.form(fem.Constant(self.msh, PETSc.ScalarType(1.0)) * ufl.dx(domain=self.msh))
+        return self.comm.allreduce(fem.assemble_scalar(one), op=MPI.SUM)
+
+    # -- the Newton loop ----------------------------------------------------
+    def _assemble_rhs(self):
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        fem.petsc.assemble_vector(self.b, self.F)
+        fem.petsc.apply_lifting(self.b, [self.J], bcs=[self.bcs], x0=[self.du.vector], scale=-1.0)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.b.scale(-1.0)
+        fem.petsc.set_bc(self.b, self.bcs, x0=self.du.vector, scale=1.0)
+
+    def _force_scale(self):
+        vec = fem.petsc.assemble_vector(self.f_int)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        s = vec.norm()
+        if self.f_ext is not None:
+            e = fem.petsc.assemble_vector(self.f_ext)
+            e.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            s = max(s, e.norm())
+        return max(s, 1e-30)
+
+    def _newton(self, fraction):
+        """Try one (sub)step of ``fraction`` of a full step; return (converged, iterations, history)."""
+        opt = self.options
+        for bc, c in zip(self.bc_specs, self.bc_values):
+            c.value = bc.per_step * fraction
+        self.du.x.array[:] = 0.0
+        self.q.set(self.stress_conv, self.tangent_conv)
+        history = []
+        prev, omega = None, 1.0
+        for it in range(1, opt.max_iter + 1):
+            self._assemble_rhs()
+            self.A.zeroEntries()
+            fem.petsc.assemble_matrix(self.A, self.J, bcs=self.bcs)
+            self.A.assemble()
+            self.ksp.solve(self.b, self.ddu.vector)
+            self.ddu.x.scatter_forward()
+            if opt.acceleration == "aitken":
+                omega, prev = self._aitken(omega, prev)
+            self.du.x.array[:] += omega * self.ddu.x.array
+            try:
+                stress, tangent, info = self.farm.evaluate(self.q.gradient(self.du))
+            except Exception:
+                self.farm.revert()
+                raise
+            self.q.set(stress, tangent)
+            self._assemble_rhs()
+            res = self.b.norm() / self._force_scale()
+            corr = omega * self.ddu.vector.norm() / max(self.du.vector.norm(), 1e-30)
+            steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
+            history.append((res, corr))
+            self.log(f"    iteration {it}: residual {res:.2e}  correction {corr:.2e}  DEM steps {steps:.0f}",
+                     flush=True)
+            if not (np.isfinite(res) and np.isfinite(corr)):
+                break
+            # the correction test is void at round-off residual (e.g. a linear material's first iteration)
+            if res < opt.rtol and (corr < opt.utol or res < 1e-10):
+                self._last = (stress, tangent)
+                return True, it, history
+        return False, it, history
+
+    def _aitken(self, omega, prev):
+        """Irons-Tuck (Aitken) factor for the correction ddu, from the previous raw correction.
+
+        The elastic (Eq. 5) tangent over-estimates the stiffness of a yielding
+        RVE, so plain iterations converge linearly; the factor extrapolates
+        that linear convergence.  Clipped to [0.2, 5] against noisy RVEs.
+        """
+        raw = self.ddu.vector.copy()
+        if prev is None:
+            return 1.0, raw
+        diff = raw - prev
+        dd = diff.dot(diff)
+        omega = 1.0 if dd == 0 else float(np.clip(-omega * prev.dot(diff) / dd, 0.2, 5.0))
+        return omega, raw
+
+    def step(self):
+        """Advance one full load step (with cuts if needed); return a StepReport."""
+        t0 = time.perf_counter()
+        done, cuts, iters, last = 0.0, 0, 0, None
+        frac = 1.0
+        history = []
+        while done < 1.0 - 1e-12:
+            frac = min(frac, 1.0 - done)
+            ok, it, hist = self._newton(frac)
+            iters += it
+            history += hist
+            if not ok:
+                self.farm.revert()
+                cuts += 1
+                if cuts > self.options.max_cuts:
+                    raise NonConvergence(
+                        f"load step {self.step_count + 1} did not converge: {cuts - 1} cuts down to "
+                        f"{frac:.4g} of a step, last residual {hist[-1][0]:.3e} (tolerance {self.options.rtol:g}), "
+                        f"correction {hist[-1][1]:.3e} (tolerance {self.options.utol:g})")
+                frac /= 2
+                self.log(f"  step {self.step_count + 1}: no convergence in {it} iterations; cutting to {frac:.4g}")
+                continue
+            self._accept()
+            done += frac
+            last = hist[-1]
+        self.step_count += 1
+        return StepReport(iters, last[0], last[1], frac, time.perf_counter() - t0, cuts, history)
+
+    def _accept(self):
+        """Commit the RVEs, accumulate the displacement, move the mesh (updated Lagrangian)."""
+        self.micro = self.farm.commit()
+        self.stress_conv, self.tangent_conv = self._last
+        self.u.x.array[:] += self.du.x.array
+        x = self.msh.geometry.x
+        bs = self.V.dofmap.index_map_bs
+        d = self.du.x.array.reshape(-1, bs)
+        ok = self._geometry_dofs >= 0
+        x[ok, :2] += d[self._geometry_dofs[ok], :2]
+
+    def close(self):
+        self.farm.close()

@@ -1,0 +1,36 @@
+"""Biaxial compression of a dense sand specimen (paper Figs. 4 to 6): the main job.
+
+Steps: prepare the RVE; mesh the 50 x 100 mm specimen; compress it with smooth
+platens under 100 kPa lateral pressure, a DEM RVE at every Gauss point; compare
+the global response with the pure-DEM RVE test; write response.csv, response.png
+and fields.xdmf.  ``--paper``: 8 x 16 elements, 400-disc RVEs, 100 steps of 1e-3.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from coupling import run, compare  # noqa: E402
+from coupling.specimen import BiaxialSpecimen  # noqa: E402
+
+QUICK = dict(mesh=[2, 4], particles=100, steps=20, strain=2.5e-3)
+PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3)
+
+
+def main(argv=None):
+    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap.add_argument("--paper", action="store_true", help="the original authors' scale (512 RVEs)")
+    args = ap.parse_args(argv)
+    if args.paper:
+        args.mesh, args.particles, args.steps, args.strain_per_step = (
+            PAPER["mesh"], PAPER["particles"], PAPER["steps"], PAPER["strain"])
+    run.validate(args)
+    spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
+                           strain_per_step=args.strain_per_step)
+    run.run(spec, args, "biaxial compression")
+    if not args.no_reference:
+        compare.against_reference(args, title="biaxial")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,16 @@
+#!/bin/sh
+# Installs every system dependency from Debian bookworm's packages (idempotent, no prompts).
+# The single list: the Dockerfile runs this same script.
+set -eu
+PACKAGES="python3-dolfinx yade python3-mpi4py python3-h5py python3-meshio python3-numpy
+python3-matplotlib python3-pytest paraview"
+missing=""
+for p in $PACKAGES; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+done
+if [ -n "$missing" ]; then
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    echo "installing:$missing"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $missing
+fi

@@ -1,0 +1,104 @@
+"""Command line of the YADE side: ``python -m yade_rve {prepare, reference, worker}``.
+
+Run with Debian's interpreter (``scripts/py -m yade_rve ...``).  Bad input
+exits with code 2 and a one-line message naming the input, before YADE starts.
+"""
+import argparse
+import json
+import os
+import sys
+
+
+def _positive(kind):
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+        return v
+    return conv
+
+
+def _particles(text):
+    v = _positive(int)(text)
+    if v < 10:
+        raise argparse.ArgumentTypeError(f"at least 10 particles are needed, got {v}")
+    return v
+
+
+def parser():
+    ap = argparse.ArgumentParser(prog="python -m yade_rve", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    pr = sub.add_parser("prepare", help="build a 2D periodic disc packing (xml.bz2 + json)")
+    pr.add_argument("--particles", type=_particles, default=400)
+    pr.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, compression")
+    pr.add_argument("--seed", type=int, default=1)
+    pr.add_argument("--loose", action="store_true", help="compact with friction (loose packing)")
+    pr.add_argument("--out", required=True, help="PATH.xml.bz2")
+    rf = sub.add_parser("reference", help="pure-DEM test on one RVE")
+    rf.add_argument("--rve", required=True, help="prepared RVE .xml.bz2")
+    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear"])
+    rf.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, confining")
+    rf.add_argument("--axial-strain", type=_positive(float), default=0.05, help="biaxial: |eyy| to reach")
+    rf.add_argument("--shear-strain", type=_positive(float), default=0.05, help="simple shear: gamma")
+    rf.add_argument("--amplitude", type=_positive(float), default=3e4,
+                    help="cyclic: shear stress amplitude (Pa), or shear strain with --constant-volume")
+    rf.add_argument("--cycles", type=_positive(int), default=5)
+    rf.add_argument("--constant-volume", action="store_true")
+    rf.add_argument("--strain-per-step", type=_positive(float), default=1e-5)
+    rf.add_argument("--out", required=True, help="output folder (response.csv)")
+    sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
+    return ap
+
+
+def check_rve_file(path, name="--rve"):
+    """Exit 2 unless ``path`` looks like a YADE .xml.bz2 scene (cheap check before YADE starts)."""
+    import bz2
+    if not os.path.isfile(path):
+        sys.exit(f"error: {name} {path}: no such file")
+    try:
+        with bz2.open(path, "rb") as f:
+            head = f.read(400)
+    except (OSError, EOFError) as e:
+        sys.exit(f"error: {name} {path}: not a readable .xml.bz2 file ({e})")
+    if b"<boost_serialization" not in head and b"yade" not in head.lower():
+        sys.exit(f"error: {name} {path}: not a YADE scene")
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    if args.cmd == "worker":
+        from . import worker
+        return worker.serve()
+    if args.cmd == "prepare":
+        if not args.out.endswith(".xml.bz2"):
+            sys.exit(f"error: --out {args.out}: must end with .xml.bz2")
+        d = os.path.dirname(os.path.abspath(args.out))
+        if not os.path.isdir(d) or not os.access(d, os.W_OK):
+            sys.exit(f"error: --out {args.out}: folder {d} is missing or not writable")
+        from . import packing
+        s = packing.prepare(args.out, args.particles, args.pressure, args.seed, args.loose)
+        print(json.dumps({k: s[k] for k in ("particles", "void_ratio", "coordination", "stress_xx",
+                                             "stress_yy", "stress_xy")}))
+        return 0
+    check_rve_file(args.rve)
+    os.makedirs(args.out, exist_ok=True)
+    if not os.access(args.out, os.W_OK):
+        sys.exit(f"error: --out {args.out}: not writable")
+    from . import reference
+    if args.test == "biaxial":
+        rows = reference.run_biaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
+    elif args.test == "simple-shear":
+        rows = reference.run_simple_shear(args.rve, args.pressure, args.shear_strain, args.strain_per_step)
+    else:
+        rows = reference.run_cyclic_simple_shear(args.rve, args.pressure, args.amplitude, args.cycles,
+                                                 args.strain_per_step, args.constant_volume)
+    reference.write_csv(rows, os.path.join(args.out, "response.csv"))
+    print(f"wrote {len(rows)} rows to {os.path.join(args.out, 'response.csv')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

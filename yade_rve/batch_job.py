@@ -1,0 +1,33 @@
+"""yade-batch job: one RVE evaluation in a fresh YADE process (the design's file-based path).
+
+Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
+``state`` (converged .xml.bz2), ``trial`` (where to save the trial state),
+``result`` (.npz with stress, tangent, info and micro state), the increment
+``dh00 dh01 dh10 dh11`` (d(du)/dx, see :mod:`yade_rve.exchange`), ``rate``
+(strain per DEM step) and ``relax`` (unbalanced-force tolerance or None).
+Outputs are written atomically, so a crashed job leaves no partial result.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.environ.get("YADE_RVE_ROOT") or os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+from yade import utils  # noqa: E402
+
+utils.readParamsFromTable(state="", trial="", result="", dh00=0.0, dh01=0.0, dh10=0.0, dh11=0.0,
+                          rate=1e-5, relax=None, noTableOk=True)
+from yade.params import table  # noqa: E402
+
+from yade_rve.rve import RVE  # noqa: E402
+from yade_rve.files import atomic_path  # noqa: E402
+from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
+
+rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax)
+stress, tangent, info = rve.apply(np.array([[table.dh00, table.dh01], [table.dh10, table.dh11]]))
+micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
+rve.save(table.trial)
+with atomic_path(table.result) as tmp:
+    with open(tmp, "wb") as f:
+        np.savez(f, stress=stress, tangent=tangent, info=np.array([info[k] for k in STEP_INFO_KEYS]),
+                 micro=np.array([micro[k] for k in MICRO_KEYS]))

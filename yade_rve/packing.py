@@ -1,0 +1,126 @@
+"""Preparation of a 2D periodic disc packing (the RVE's initial state).
+
+Recipe (Guo & Zhao's defaults): discs of radii 3 to 7 mm (mean 5 mm, relative
+fuzz 0.4) in a periodic cell 0.1 m thick, linear contact law with Coulomb
+friction (kn = 2 E r1 r2 / (r1 + r2) with E = 6e8 Pa, ks/kn = 0.8), density
+2650 kg/m^3, local damping 0.1, isotropic compression to the target pressure
+(frictionless for a dense packing, frictional for a loose one), then the
+friction angle set to 0.5 rad.  Units SI; stress tension positive.
+"""
+import json
+import math
+import os
+import time
+
+from .yade_env import (O, utils, pack, Matrix3, Vector3, Bo1_Sphere_Aabb, FrictMat,
+                       ForceResetter, InsertionSortCollider, InteractionLoop,
+                       Ig2_Sphere_Sphere_ScGeom, Ip2_FrictMat_FrictMat_FrictPhys,
+                       Law2_ScGeom_FrictPhys_CundallStrack, NewtonIntegrator,
+                       PeriTriaxController)
+from . import homogenise
+from .files import atomic_path
+
+THICKNESS = 0.1  # m, out-of-plane size of the cell and of every disc
+DEFAULTS = dict(particles=400, pressure=1.0e5, seed=1, loose=False, r_mean=0.005,
+                r_fuzz=0.4, young=6.0e8, poisson=0.8, friction=0.5, density=2650.0,
+                damping=0.1)
+
+
+def contact_engines():
+    """The engines a prepared RVE needs while it is deformed (no controller)."""
+    return [
+        ForceResetter(),
+        InsertionSortCollider([Bo1_Sphere_Aabb()]),
+        InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_FrictMat_FrictMat_FrictPhys()],
+                        [Law2_ScGeom_FrictPhys_CundallStrack()]),
+        NewtonIntegrator(damping=DEFAULTS["damping"], label="newton"),
+    ]
+
+
+def _cell_size(n, r_mean, fuzz, fraction=0.5):
+    """Side (m) of a square cell holding n discs at the given area fraction."""
+    r0, r1 = r_mean * (1 - fuzz), r_mean * (1 + fuzz)
+    mean_r2 = (r1 ** 3 - r0 ** 3) / (3 * (r1 - r0))
+    return math.sqrt(n * math.pi * mean_r2 / fraction)
+
+
+def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
+    """Build and compact the packing in the current YADE scene; return its summary dict."""
+    p = dict(DEFAULTS, particles=particles, pressure=pressure, seed=seed, loose=loose, **over)
+    O.reset()
+    O.periodic = True
+    size = _cell_size(particles, p["r_mean"], p["r_fuzz"])
+    mat = FrictMat(young=p["young"], poisson=p["poisson"], density=p["density"],
+                   frictionAngle=p["friction"] if loose else 0.0)
+    O.materials.append(mat)
+    sp = pack.SpherePack()
+    # a flat box (z fixed at mid-thickness) makes makeCloud generate discs in 2D
+    n = sp.makeCloud(minCorner=Vector3(0, 0, THICKNESS / 2), maxCorner=Vector3(size, size, THICKNESS / 2),
+                     rMean=p["r_mean"], rRelFuzz=p["r_fuzz"], num=particles, periodic=True,
+                     seed=seed)
+    if n != particles:
+        raise RuntimeError(f"makeCloud placed {n} of {particles} discs")
+    O.cell.hSize = Matrix3(size, 0, 0, 0, size, 0, 0, 0, THICKNESS)
+    for centre, radius in sp:
+        b = utils.sphere(centre, radius, material=mat)
+        b.state.blockedDOFs = "zXY"
+        b.state.mass = p["density"] * THICKNESS * math.pi * radius ** 2
+        inertia = 0.5 * b.state.mass * radius ** 2
+        b.state.inertia = Vector3(0.5 * inertia, 0.5 * inertia, inertia)
+        O.bodies.append(b)
+    O.dt = utils.PWaveTimeStep()
+    ctrl = PeriTriaxController(dynCell=True, goal=Vector3(-pressure, -pressure, 0), stressMask=3,
+                               relStressTol=1e-3, maxUnbalanced=1e-3,
+                               maxStrainRate=Vector3(0.5, 0.5, 0), doneHook="O.pause()",
+                               label="compactor")
+    eng = contact_engines()
+    O.engines = eng[:3] + [ctrl] + eng[3:]
+    t0 = time.time()
+    while O.iter < max_steps:
+        O.run(2000, True)
+        if not O.running and ctrl_done(pressure):
+            break
+    else:
+        raise RuntimeError(f"compaction to {pressure} Pa did not converge in {max_steps} steps")
+    compact_steps = O.iter
+    O.engines = contact_engines()
+    utils.setContactFriction(p["friction"])
+    O.cell.trsf = Matrix3.Identity
+    O.cell.velGrad = Matrix3.Zero
+    for b in O.bodies:
+        b.state.vel = Vector3.Zero
+        b.state.angVel = Vector3.Zero
+        b.state.refPos = b.state.pos
+        b.state.refOri = b.state.ori
+    O.run(2, True)  # lets the zeroed velocity gradient take effect (one-step lag)
+    summary = homogenise.summary()
+    summary.update(parameters=p, cell_size=size, dt=O.dt, compaction_steps=compact_steps,
+                   compaction_seconds=time.time() - t0)
+    return summary
+
+
+def ctrl_done(pressure, tol=1e-3):
+    """True when the cell stress is isotropic at -pressure to relative tol."""
+    s = utils.getStress()
+    return (abs(s[0, 0] + pressure) < 2 * tol * pressure and abs(s[1, 1] + pressure) < 2 * tol * pressure
+            and utils.unbalancedForce() < 1e-2)
+
+
+def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False):
+    """Write the prepared RVE to ``out`` (.xml.bz2) and its summary to ``out`` with .json."""
+    if not str(out).endswith(".xml.bz2"):
+        raise ValueError(f"--out {out}: the RVE file must end with .xml.bz2")
+    summary = build_packing(particles, pressure, seed, loose)
+    with atomic_path(out) as tmp:
+        O.save(tmp)
+    json_path = str(out)[: -len(".xml.bz2")] + ".json"
+    with atomic_path(json_path) as tmp:
+        with open(tmp, "w") as f:
+            json.dump(summary, f, indent=1)
+    return summary
+
+
+def default_rve_path(cache_dir, particles, pressure, seed, loose):
+    """Canonical cache file name of a prepared RVE."""
+    kind = "loose" if loose else "dense"
+    return os.path.join(cache_dir, f"rve_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")

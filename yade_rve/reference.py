@@ -1,0 +1,147 @@
+"""Pure-DEM reference tests on one RVE (no FEM): biaxial, simple shear, cyclic simple shear.
+
+Each test drives the periodic cell through its velocity gradient with some
+components strain-controlled (at the coupling's DEM rate, ``strain_per_step``
+per DEM step) and some stress-controlled by a servo that uses the RVE's
+Eq. 5 tangent.  Strains are engineering, from the cell's deformation gradient
+F (exx = Fxx - 1, eyy = Fyy - 1, gamma = Fxy, ev = det F - 1); stresses in Pa;
+tension positive throughout.  p = -(sxx + syy)/2 (positive in compression),
+q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).
+"""
+import csv
+import math
+import os
+
+import numpy as np
+
+from .yade_env import O, Matrix3, utils
+from . import homogenise
+from .files import atomic_path
+
+COLUMNS = ("axial_strain", "lateral_strain", "volumetric_strain", "shear_strain", "sxx", "syy", "sxy",
+           "p", "q", "void_ratio", "dem_steps")
+
+
+def p_q(s):
+    """Mean pressure p (positive in compression) and deviator q = s1 - s3 of [sxx, syy, sxy]."""
+    s = np.asarray(s, dtype=float)
+    return -(s[..., 0] + s[..., 1]) / 2, np.sqrt((s[..., 0] - s[..., 1]) ** 2 + 4 * s[..., 2] ** 2)
+
+
+class MixedControl:
+    """Drives the cell: velGrad components either at a given strain rate or servoed to a stress.
+
+    ``strain_per_step`` is the largest strain increment per DEM step; the servo
+    updates its rates every ``chunk`` steps from the stress error and the
+    diagonal of the Eq. 5 tangent.
+    """
+
+    def __init__(self, strain_per_step=1e-5, chunk=10, gain=5):
+        self.rate = strain_per_step
+        self.chunk = chunk
+        self.gain = gain
+        self.f_start = np.array(O.cell.trsf)
+        self.steps = 0
+
+    def strains(self):
+        f = np.array(O.cell.trsf) @ np.linalg.inv(self.f_start)
+        return f[0, 0] - 1, f[1, 1] - 1, f[0, 1], np.linalg.det(f[:2, :2]) - 1
+
+    def advance(self, strain_rates, stress_targets):
+        """Run one chunk.  strain_rates: {(i, j): strain per DEM step}; stress_targets: {(i, i): Pa}."""
+        s, d = homogenise.stress_and_tangent()
+        inc = np.zeros((3, 3))  # strain increment per DEM step
+        for (i, j), r in strain_rates.items():
+            inc[i, j] = r
+        for (i, _), target in stress_targets.items():
+            # dstress_ii ~ D_ii * dstrain_ii: the strain that closes a share of the error over a chunk
+            k = max(d[i, i], 1.0)
+            inc[i, i] = self.gain * (target - s[i]) / k / self.chunk
+        # no component faster than the DEM rate: slow the whole increment down, keeping its direction
+        peak = np.max(np.abs(inc))
+        if peak > self.rate:
+            inc *= self.rate / peak
+        lg = inc / O.dt
+        O.cell.velGrad = Matrix3(*lg.ravel())
+        for _ in range(self.chunk):
+            O.step()
+        self.steps += self.chunk
+
+    def row(self):
+        s, _ = homogenise.stress_and_tangent()
+        exx, eyy, g, ev = self.strains()
+        p, q = p_q(s)
+        return dict(axial_strain=eyy, lateral_strain=exx, volumetric_strain=ev, shear_strain=g,
+                    sxx=s[0], syy=s[1], sxy=s[2], p=float(p), q=float(q),
+                    void_ratio=utils.voidratio2D(zlen=O.cell.hSize[2, 2]), dem_steps=self.steps)
+
+
+def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100):
+    """Biaxial compression: eyy strain-controlled to -|axial_strain|, sxx held at -pressure."""
+    O.load(str(rve_path))
+    ctl = MixedControl(strain_per_step)
+    target = -abs(axial_strain)
+    out = [ctl.row()]
+    every = abs(target) / rows
+    nxt = every
+    while ctl.strains()[1] > target:
+        ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -pressure})
+        if -ctl.strains()[1] >= nxt - 1e-12:
+            out.append(ctl.row())
+            nxt += every
+    return out
+
+
+def run_simple_shear(rve_path, pressure, shear_strain, strain_per_step=1e-5, rows=100):
+    """Simple shear at constant normal stress: gamma = Fxy to shear_strain, syy held at -pressure, exx = 0."""
+    O.load(str(rve_path))
+    ctl = MixedControl(strain_per_step)
+    out = [ctl.row()]
+    every = abs(shear_strain) / rows
+    nxt = every
+    sign = math.copysign(1, shear_strain)
+    while abs(ctl.strains()[2]) < abs(shear_strain):
+        ctl.advance({(0, 1): sign * strain_per_step}, {(1, 1): -pressure})
+        if abs(ctl.strains()[2]) >= nxt - 1e-12:
+            out.append(ctl.row())
+            nxt += every
+    return out
+
+
+def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_step=1e-5,
+                            constant_volume=False, max_steps=2_000_000, liquefaction_ratio=0.05):
+    """Cyclic simple shear.  Stress-controlled: shear reverses when |sxy| reaches amplitude (Pa),
+    syy held at -pressure.  Constant volume: strain-controlled, gamma reverses at +-amplitude
+    (a strain), eyy = exx = 0.  Stops after ``cycles`` full cycles, at liquefaction
+    (p below liquefaction_ratio x initial p) or after max_steps."""
+    O.load(str(rve_path))
+    ctl = MixedControl(strain_per_step)
+    out = [dict(ctl.row(), cycle=0)]
+    p0 = out[0]["p"]
+    direction, reversals = 1.0, 0
+    while reversals < 2 * cycles and ctl.steps < max_steps:
+        if constant_volume:
+            ctl.advance({(0, 1): direction * strain_per_step}, {})
+            reached = direction * ctl.strains()[2] >= amplitude
+        else:
+            ctl.advance({(0, 1): direction * strain_per_step}, {(1, 1): -pressure})
+            reached = direction * homogenise.stress_and_tangent()[0][2] >= amplitude
+        if ctl.steps % 100 == 0 or reached:
+            out.append(dict(ctl.row(), cycle=reversals / 2))
+        if reached:
+            direction, reversals = -direction, reversals + 1
+        if out[-1]["p"] < liquefaction_ratio * p0:
+            break
+    return out
+
+
+def write_csv(rows, path):
+    """Write the reference rows to ``path`` atomically."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    cols = list(COLUMNS) + [k for k in rows[0] if k not in COLUMNS]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols)
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in r.items()})

@@ -1,0 +1,196 @@
+"""One RVE: a converged YADE scene that can be deformed, committed or reverted.
+
+The RVE object is the YADE half of the exchange (see :mod:`yade_rve.exchange`):
+``apply(dH)`` deforms the last converged state by the displacement-gradient
+increment ``dH`` (2x2, d(du)/dx, full, rotation included, relative to the
+converged configuration) and returns stress and tangent; ``commit()`` makes
+that trial state the converged one and returns its micro state; ``revert()``
+discards it.  Sign convention: tension positive; units SI.
+"""
+import math
+import time
+
+import numpy as np
+
+from .yade_env import O, Matrix3, Vector3, utils
+from . import homogenise
+from .exchange import STEP_INFO_KEYS
+
+
+def matrix_root(m, n, terms=40):
+    """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series."""
+    a = m - np.eye(3)
+    if np.max(np.abs(a)) > 0.5:
+        raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {np.max(np.abs(a)):.3g}")
+    log, p = np.zeros((3, 3)), np.eye(3)
+    for k in range(1, terms + 1):
+        p = p @ a
+        log += ((-1) ** (k + 1) / k) * p
+    x = log / n
+    out, p = np.eye(3), np.eye(3)
+    for k in range(1, terms + 1):
+        p = p @ x / k
+        out += p
+    return out
+
+
+def dem_steps_for(dH, strain_per_step):
+    """Number of DEM steps so that no strain component grows faster than strain_per_step per step."""
+    return max(int(math.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
+
+
+def _steps(n):
+    """Run n DEM steps synchronously (O.step avoids O.run's ~40 ms wait overhead per call)."""
+    for _ in range(n):
+        O.step()
+
+
+def _add_spin(w):
+    """Add the angular velocity w (rad/s, about z) to every disc."""
+    if w != 0.0:
+        for b in O.bodies:
+            b.state.angVel = b.state.angVel + Vector3(0, 0, w)
+
+
+def _m3(a):
+    return Matrix3(*[float(x) for x in np.asarray(a).ravel()])
+
+
+class RVE:
+    """A periodic 2D disc packing at one Gauss point, with its converged state in memory.
+
+    Parameters: ``state`` is a scene string (``O.sceneToString()``) or a path to a
+    YADE file (.xml.bz2 or .yade.gz); ``strain_per_step`` is the largest strain
+    increment per DEM step (default 1e-5, the original authors' rate);
+    ``relax_tol``, if set, relaxes the cell at fixed shape after the increment until
+    YADE's unbalanced force ratio is below it (at most ``relax_max_steps``).
+    """
+
+    def __init__(self, state, strain_per_step=1e-5, relax_tol=None, relax_max_steps=20000,
+                 own_scene=False):
+        self._scene = None
+        if own_scene:  # a scene of its own in this process, so trials of several RVEs coexist
+            self._scene = O.addScene()
+            O.switchToScene(self._scene)
+        if strain_per_step <= 0:
+            raise ValueError(f"strain_per_step must be positive, got {strain_per_step}")
+        if isinstance(state, (bytes, bytearray)) or (isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml"))):
+            self._converged = state
+        else:
+            O.load(str(state))
+            self._converged = O.sceneToString()
+        self.strain_per_step = float(strain_per_step)
+        self.relax_tol = relax_tol
+        self.relax_max_steps = int(relax_max_steps)
+        self._trial = None  # scene string of the last trial, or None when the scene is it
+        self._has_trial = False
+
+    # -- the exchange -----------------------------------------------------
+    def _activate(self):
+        if self._scene is not None:
+            O.switchToScene(self._scene)
+
+    def apply(self, dH, keep_trial=False, steps=None):
+        """Deform the converged state by dH; return (stress[3], tangent[3x3], step info dict).
+
+        ``dH`` is the 2x2 displacement-gradient increment (full); the cell's
+        deformation gradient changes exactly by I + dH (checked on ``O.cell.trsf``).
+        ``steps`` overrides the number of DEM steps (default: from strain_per_step).
+        With ``keep_trial`` the trial scene is kept as a string so that several
+        RVEs can share one YADE process before their commits.
+        """
+        dH = np.asarray(dH, dtype=float).reshape(2, 2)
+        if not np.all(np.isfinite(dH)):
+            raise ValueError(f"non-finite deformation increment {dH.tolist()}")
+        t0 = time.perf_counter()
+        self._activate()
+        O.stringToScene(self._converged)
+        steps0 = O.iter
+        f0 = np.array(O.cell.trsf)
+        inc = np.eye(3)
+        inc[:2, :2] += dH
+        ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
+        # (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf
+        lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
+        spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
+        O.cell.velGrad = _m3(lgrad)
+        O.step()                 # this step still runs at the old (zero) rate: YADE's one-step lag
+        _add_spin(spin)          # discs turn with the cell's rigid rotation: objectivity
+        _steps(ns - 1)
+        O.cell.velGrad = Matrix3.Zero
+        O.step()                 # ... the ns-th step of lgrad; the next step runs at zero rate
+        _add_spin(-spin)
+        applied = np.array(O.cell.trsf) @ np.linalg.inv(f0) - np.eye(3)
+        err = float(np.max(np.abs(applied - (inc - np.eye(3)))))
+        relax_steps = 0
+        if self.relax_tol is not None:
+            relax_steps = self._relax()
+        stress, tangent = homogenise.stress_and_tangent()
+        info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t0,
+                    relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
+                    increment_error=err)
+        assert set(info) == set(STEP_INFO_KEYS)
+        self._has_trial = True
+        self._trial = O.sceneToString() if keep_trial else None
+        return stress, tangent, info
+
+    def _relax(self):
+        n = 0
+        while n < self.relax_max_steps:
+            _steps(100)
+            n += 100
+            if utils.unbalancedForce() < self.relax_tol:
+                break
+        return n
+
+    def commit(self):
+        """Make the last trial the converged state; return its micro state (dict of floats)."""
+        if not self._has_trial:
+            raise RuntimeError("commit() without a trial: call apply() first")
+        self._activate()
+        if self._trial is not None:
+            O.stringToScene(self._trial)
+        micro = homogenise.micro_state()
+        self._converged = O.sceneToString() if self._trial is None else self._trial
+        self._trial, self._has_trial = None, False
+        return micro
+
+    def revert(self):
+        """Discard the trial; the next apply() starts from the converged state again."""
+        self._trial, self._has_trial = None, False
+
+    # -- state ------------------------------------------------------------
+    @property
+    def converged_state(self):
+        """The converged scene as a string (for shipping or checkpointing)."""
+        return self._converged
+
+    def save(self, path):
+        """Write the converged state to ``path`` (format from its suffix, e.g. .xml.bz2)."""
+        from .files import atomic_path
+        self._activate()
+        O.stringToScene(self._converged)
+        with atomic_path(path) as tmp:
+            O.save(tmp)
+
+    def current_stress(self):
+        """Stress [sxx, syy, sxy] (Pa) of the converged state."""
+        self._activate()
+        O.stringToScene(self._converged)
+        return homogenise.stress_and_tangent()[0]
+
+    def perturbation_tangent(self, eps=1e-5):
+        """Finite-difference tangent (3x3) from the converged state: columns for [exx, eyy, 2exy].
+
+        Each column applies a small strain increment (eps in exx, eyy, or a
+        symmetric shear with gamma = eps) and differences the stress against
+        the same increment's negative (central differences).  Trial is discarded.
+        """
+        cols = []
+        for dh in (np.array([[eps, 0], [0, 0]]), np.array([[0, 0], [0, eps]]),
+                   np.array([[0, eps / 2], [eps / 2, 0]])):
+            sp = self.apply(dh)[0]
+            sm = self.apply(-dh)[0]
+            cols.append((sp - sm) / (2 * eps))
+        self.revert()
+        return np.column_stack(cols)
