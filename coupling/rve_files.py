@@ -10,6 +10,9 @@ import sys
 from .farms import ROOT, worker_env
 
 
+RECIPE = 2  # bump when the preparation recipe in yade_rve.packing changes
+
+
 def cache_dir():
     """Folder of prepared RVEs ($FEMXDEM_CACHE, default ~/.cache/femxdem)."""
     d = os.environ.get("FEMXDEM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "femxdem")
@@ -33,7 +36,7 @@ def yade_rve(*args, log=None):
 def prepared_rve(particles, pressure, seed=1, loose=False):
     """Path of a prepared RVE with these parameters, preparing it once into the cache."""
     kind = "loose" if loose else "dense"
-    path = os.path.join(cache_dir(), f"rve_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
+    path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
     if not os.path.exists(path):
         yade_rve("prepare", "--particles", particles, "--pressure", pressure, "--seed", seed,
                  *(["--loose"] if loose else []), "--out", path)

@@ -12,6 +12,8 @@ import math
 import os
 import time
 
+import numpy as np
+
 from .yade_env import (O, utils, pack, Matrix3, Vector3, Bo1_Sphere_Aabb, FrictMat,
                        ForceResetter, InsertionSortCollider, InteractionLoop,
                        Ig2_Sphere_Sphere_ScGeom, Ip2_FrictMat_FrictMat_FrictPhys,
@@ -62,7 +64,7 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
         raise RuntimeError(f"makeCloud placed {n} of {particles} discs")
     O.cell.hSize = Matrix3(size, 0, 0, 0, size, 0, 0, 0, THICKNESS)
     for centre, radius in sp:
-        b = utils.sphere(centre, radius, material=mat)
+        b = utils.sphere(centre, radius, material=mat, color=(0.6, 0.6, 0.6))
         b.state.blockedDOFs = "zXY"
         b.state.mass = p["density"] * THICKNESS * math.pi * radius ** 2
         inertia = 0.5 * b.state.mass * radius ** 2
@@ -82,9 +84,10 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
             break
     else:
         raise RuntimeError(f"compaction to {pressure} Pa did not converge in {max_steps} steps")
-    compact_steps = O.iter
     O.engines = contact_engines()
+    _servo_isotropic(pressure)  # still frictionless for a dense packing: no shear forces yet
     utils.setContactFriction(p["friction"])
+    compact_steps = O.iter
     O.cell.trsf = Matrix3.Identity
     O.cell.velGrad = Matrix3.Zero
     for b in O.bodies:
@@ -92,11 +95,30 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
         b.state.angVel = Vector3.Zero
         b.state.refPos = b.state.pos
         b.state.refOri = b.state.ori
-    O.run(2, True)  # lets the zeroed velocity gradient take effect (one-step lag)
+    O.step()  # lets the zeroed velocity gradient take effect (one-step lag)
+    O.step()
+    for key in ("isoTime", "id", "d.id", "id.d"):  # time stamps: a seed gives the same file
+        O.tags[key] = f"rve-{'loose' if loose else 'dense'}-n{particles}-s{seed}"
     summary = homogenise.summary()
     summary.update(parameters=p, cell_size=size, dt=O.dt, compaction_steps=compact_steps,
                    compaction_seconds=time.time() - t0)
     return summary
+
+
+def _servo_isotropic(pressure, tol=2e-3, max_chunks=20000):
+    """Servo the cell (sxx, syy and sxy) to the isotropic stress -pressure at relative ``tol``."""
+    from .reference import MixedControl
+    ctl = MixedControl(strain_per_step=1e-4, chunk=20, gain=0.5)
+    targets = {(0, 0): -pressure, (1, 1): -pressure, (0, 1): 0.0}
+    for _ in range(max_chunks):
+        s, _ = homogenise.stress_and_tangent()
+        if (np.max(np.abs(s - np.array([-pressure, -pressure, 0.0]))) < tol * pressure
+                and utils.unbalancedForce() < 1e-2):
+            break
+        ctl.advance({}, targets)
+    else:
+        raise RuntimeError(f"could not bring the packing to an isotropic {pressure} Pa")
+    O.cell.velGrad = Matrix3.Zero
 
 
 def ctrl_done(pressure, tol=1e-3):

@@ -22,6 +22,9 @@ COLUMNS = ("axial_strain", "lateral_strain", "volumetric_strain", "shear_strain"
            "p", "q", "void_ratio", "dem_steps")
 
 
+VOIGT = {(0, 0): 0, (1, 1): 1, (0, 1): 2}  # velGrad component -> Voigt index (L01 alone is a simple shear)
+
+
 def p_q(s):
     """Mean pressure p (positive in compression) and deviator q = s1 - s3 of [sxx, syy, sxy]."""
     s = np.asarray(s, dtype=float)
@@ -33,7 +36,8 @@ class MixedControl:
 
     ``strain_per_step`` is the largest strain increment per DEM step; the servo
     updates its rates every ``chunk`` steps from the stress error and the
-    diagonal of the Eq. 5 tangent.
+    diagonal of the Eq. 5 tangent.  Stress targets are keyed by velGrad
+    component: (0, 0) sxx, (1, 1) syy, (0, 1) sxy.
     """
 
     def __init__(self, strain_per_step=1e-5, chunk=10, gain=5):
@@ -53,10 +57,10 @@ class MixedControl:
         inc = np.zeros((3, 3))  # strain increment per DEM step
         for (i, j), r in strain_rates.items():
             inc[i, j] = r
-        for (i, _), target in stress_targets.items():
-            # dstress_ii ~ D_ii * dstrain_ii: the strain that closes a share of the error over a chunk
-            k = max(d[i, i], 1.0)
-            inc[i, i] = self.gain * (target - s[i]) / k / self.chunk
+        for (i, j), target in stress_targets.items():
+            # dstress_v ~ D_vv * dstrain_v: the strain that closes a share of the error over a chunk
+            v = VOIGT[(i, j)]
+            inc[i, j] = self.gain * (target - s[v]) / max(d[v, v], 1.0) / self.chunk
         # no component faster than the DEM rate: slow the whole increment down, keeping its direction
         peak = np.max(np.abs(inc))
         if peak > self.rate:

@@ -1,0 +1,101 @@
+"""The YADE RVE: preparation, one step, homogenisation, state files, pure-DEM references (real YADE)."""
+import csv
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import PY, ROOT, run_py
+
+
+@pytest.fixture(scope="module")
+def checks(tmp_path_factory):
+    work = tmp_path_factory.mktemp("rve")
+    out = run_py(ROOT / "tests" / "yade_checks.py", str(work), timeout=600)
+    line = [l for l in out.splitlines() if l.startswith("RESULT ")][-1]
+    return json.loads(line[7:]), work
+
+
+def test_prepared_packing_is_isotropic_at_target(checks):
+    r, _ = checks
+    sxx, syy, sxy = r["prepared_stress"]
+    assert abs(sxx + 1e5) < 1e3 and abs(syy + 1e5) < 1e3 and abs(sxy) < 1e3
+    j = r["prepared_json"]
+    assert j["particles"] == 60 and 0.1 < j["void_ratio"] < 0.4 and j["coordination"] > 3
+    assert j["parameters"]["friction"] == 0.5 and len(j["fabric"]) == 2
+
+
+def test_same_seed_gives_same_file(checks):
+    assert checks[0]["same_seed_same_file"]
+
+
+def test_eq4_stress_equals_yade(checks):
+    r, _ = checks
+    eq4, ys = np.array(r["eq4"]), np.array(r["getStress"])
+    assert np.abs(eq4 - ys).max() <= 1e-10 * np.abs(ys).max()
+    s = r["stress_and_tangent"]
+    assert np.allclose(s, [ys[0, 0], ys[1, 1], 0.5 * (ys[0, 1] + ys[1, 0])], rtol=1e-10, atol=0)
+
+
+def test_increment_is_applied_exactly_and_repeatably(checks):
+    r, _ = checks
+    assert r["increment_error"] < 1e-12 and r["rotation_increment_error"] < 1e-12
+    assert r["bit_identical"]
+
+
+def test_rotation_is_objective(checks):
+    assert checks[0]["rotation_error"] < 1e-6
+
+
+def test_tangent_symmetric_psd_and_predictive(checks):
+    r, _ = checks
+    t = np.array(r["tangent"])
+    assert np.allclose(t, t.T, rtol=0, atol=1e-9 * np.abs(t).max())
+    assert np.linalg.eigvalsh(t).min() >= 0
+    ds, pred, pert = map(np.array, (r["elastic_ds"], r["elastic_pred"], r["perturbation_pred"]))
+    assert np.linalg.norm(pred - ds) < 0.10 * np.linalg.norm(ds)
+    assert np.linalg.norm(pert - ds) < 0.10 * np.linalg.norm(ds)
+
+
+def test_commit_and_revert(checks):
+    r, _ = checks
+    assert r["revert_keeps"] and r["commit_moves"]
+    m = r["micro"]
+    assert 0.1 < m["void_ratio"] < 0.4 and m["coordination"] > 2 and 0 <= m["sliding"] <= 1
+    assert abs(m["fabric_xx"] + m["fabric_yy"] - 1) < 1e-9
+
+
+def test_saved_state_steps_the_same_in_another_process(checks):
+    r, work = checks
+    code = ("import sys, json, numpy as np; sys.path.insert(0, %r)\n"
+            "from yade_rve.rve import RVE\n"
+            "s = RVE(%r).apply(np.array([[4e-4, 2e-4], [-1e-4, -1e-3]]))[0]\n"
+            "print('RESULT', json.dumps(s.tolist()))") % (str(ROOT), str(work / "committed.xml.bz2"))
+    out = run_py("-c", code)
+    other = np.array(json.loads(out.split("RESULT")[-1]))
+    assert np.abs(other - np.array(r["in_memory_next"])).max() <= 1e-9 * np.abs(other).max()
+
+
+def test_biaxial_reference_peaks_and_dilates(tmp_path, small_rve):
+    run_py("-m", "yade_rve", "reference", "--rve", small_rve, "--test", "biaxial", "--axial-strain", "0.06",
+           "--out", str(tmp_path))
+    rows = list(csv.DictReader(open(tmp_path / "response.csv")))
+    ratio = np.array([float(x["q"]) / float(x["p"]) for x in rows])
+    ev = np.array([float(x["volumetric_strain"]) for x in rows])
+    sxx = np.array([float(x["sxx"]) for x in rows])
+    k = int(np.argmax(ratio))
+    assert 0 < k < len(ratio) - 1 and ratio[k] > ratio[-1]     # a peak, then softening
+    assert ev[-1] > ev.min() + 1e-3                             # contracts, then dilates
+    assert np.abs(sxx[5:] + 1e5).mean() < 0.02e5               # lateral stress held
+
+
+def test_bad_rve_file_is_rejected(tmp_path):
+    bad = tmp_path / "x.xml.bz2"
+    bad.write_bytes(b"not bz2")
+    p = subprocess.run([PY, "-m", "yade_rve", "reference", "--rve", str(bad), "--test", "biaxial",
+                        "--out", str(tmp_path / "o")], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode != 0 and "--rve" in p.stderr and not (tmp_path / "o").exists()
+    p = subprocess.run([PY, "-m", "yade_rve", "prepare", "--particles", "5", "--out", str(tmp_path / "y.xml.bz2")],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2 and "--particles" in p.stderr

@@ -1,0 +1,85 @@
+"""YADE-side measurements for tests/test_rve.py, run in a subprocess of Debian's Python.
+
+Prints one JSON object of measured quantities; the test module asserts on them.
+Usage: yade_checks.py WORKDIR
+"""
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from yade_rve import packing, homogenise  # noqa: E402
+from yade_rve.rve import RVE  # noqa: E402
+from yade_rve.yade_env import O, utils  # noqa: E402
+
+
+def main(work):
+    r = {}
+    a, b = os.path.join(work, "a.xml.bz2"), os.path.join(work, "b.xml.bz2")
+    s = packing.prepare(a, particles=60, pressure=1e5, seed=3)
+    r["prepared_stress"] = [s["stress_xx"], s["stress_yy"], s["stress_xy"]]
+    r["prepared_json"] = json.load(open(a[:-8] + ".json"))
+    packing.prepare(b, particles=60, pressure=1e5, seed=3)
+    import bz2
+    strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # the run speed (steps/s) is the only difference  # noqa: E731
+    r["same_seed_same_file"] = strip(a) == strip(b)
+
+    rve = RVE(a)
+    O.stringToScene(rve.converged_state)
+    r["eq4"] = homogenise.stress_eq4().tolist()
+    r["getStress"] = np.array(utils.getStress()).tolist()
+    r["stress_and_tangent"] = homogenise.stress_and_tangent()[0].tolist()
+
+    dH = np.array([[4e-4, 2e-4], [-1e-4, -1e-3]])
+    s1, t1, i1 = rve.apply(dH)
+    s2, t2, i2 = rve.apply(dH)
+    r["increment_error"] = i1["increment_error"]
+    r["bit_identical"] = bool(np.array_equal(s1, s2) and np.array_equal(t1, t2))
+    r["tangent"] = t1.tolist()
+
+    th = 1e-2  # rigid rotation; compared with the same number of DEM steps without deformation
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    sr, _, ir = rve.apply(R - np.eye(2))
+    s0, _, _ = rve.apply(np.zeros((2, 2)), steps=int(ir["dem_steps"]) - 1)
+    m = lambda v: np.array([[v[0], v[2]], [v[2], v[1]]])  # noqa: E731
+    r["rotation_error"] = float(np.abs(R.T @ m(sr) @ R - m(s0)).max() / np.abs(m(s0)).max())
+    r["rotation_increment_error"] = ir["increment_error"]
+
+    # small elastic increment: Eq. 5 tangent and perturbation tangent predict the stress change.
+    # Eq. 5 is the affine (upper-bound) stiffness; it is within 10% from about 400 discs (29% at 60).
+    big = os.path.join(work, "big.xml.bz2")
+    packing.prepare(big, particles=400, pressure=1e5, seed=1)
+    rve = RVE(big)
+    de = np.array([2e-6, -3e-6, 1e-6])
+    dh = np.array([[de[0], de[2] / 2], [de[2] / 2, de[1]]])
+    O.stringToScene(rve.converged_state)
+    s_conv, d_conv = homogenise.stress_and_tangent()
+    zero, _, iz = rve.apply(np.zeros((2, 2)), steps=200)
+    sd, _, _ = rve.apply(dh, steps=200)
+    r["elastic_ds"] = (sd - zero).tolist()
+    r["elastic_pred"] = (d_conv @ de).tolist()
+    r["perturbation_pred"] = (rve.perturbation_tangent(1e-6) @ de).tolist()
+    r["elastic_tangent"] = d_conv.tolist()
+
+    rve = RVE(a)
+    s1, _, _ = rve.apply(dH)
+    # commit/revert: a committed trial is the next start; revert leaves the converged state
+    before = rve.current_stress()
+    rve.apply(dH)
+    rve.revert()
+    r["revert_keeps"] = bool(np.array_equal(rve.current_stress(), before))
+    rve.apply(dH)
+    micro = rve.commit()
+    r["micro"] = micro
+    r["commit_moves"] = bool(np.allclose(rve.current_stress(), s1, rtol=1e-12, atol=0))
+    # save to xml.bz2 and step in memory; the test steps the file in another process
+    rve.save(os.path.join(work, "committed.xml.bz2"))
+    r["in_memory_next"] = rve.apply(dH)[0].tolist()
+    print("RESULT " + json.dumps(r))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
