@@ -243,6 +243,11 @@ class BatchFarm:
         self.timing = dict(dem_seconds=0.0, exchange_seconds=0.0)
         self.batch = shutil.which("yade-batch") or "/usr/bin/yade-batch"
 
+    def timeout(self, dH):
+        """Seconds allowed for one evaluation: dispatch (0.5 s a job), start-up and DEM, with a wide margin."""
+        steps = np.max(np.abs(dH)) / self.strain_per_step
+        return 120 + len(self.keys) * (5 + steps * 0.005) / self.jobs
+
     def _path(self, kind, k, ext=".xml.bz2"):
         return os.path.join(self.dirs[kind], exchange.state_file_name(k).replace(".xml.bz2", ext))
 
@@ -259,17 +264,20 @@ class BatchFarm:
                 f.write(" ".join([repr(self._path("states", k)), repr(self._path("trial", k)),
                                   repr(self._path("results", k, ".npz"))] + [repr(float(x)) for x in d.ravel()]
                                  + [repr(float(self.strain_per_step)), repr(self.relax_tol)]) + "\n")
-        log_fmt = os.path.join(self.dirs["logs"], "job.@.log")
+        log_fmt = os.path.join(self.dirs["logs"], "job.%.log")  # % = the job's table line
         cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log", log_fmt, table,
                os.path.join(os.path.dirname(exchange.__file__), "batch_job.py")]
-        proc = subprocess.run(cmd, env=worker_env(), cwd=self.dirs["results"], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
+        try:  # yade-batch waits forever if one of its job threads dies: bound it
+            proc = subprocess.run(cmd, env=worker_env(), cwd=self.dirs["results"], stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True, timeout=self.timeout(dH))
+        except subprocess.TimeoutExpired as e:
+            raise FarmError(f"yade-batch did not finish in {e.timeout:.0f} s; logs in {self.dirs['logs']}")
         stress, tangent, info, micro = [], [], [], []
-        for line, k in enumerate(self.keys, start=2):  # yade-batch numbers jobs by table line
+        for job, k in enumerate(self.keys):
             res = self._path("results", k, ".npz")
             if not os.path.exists(res):
                 raise FarmError(f"yade-batch job for Gauss point {k} left no result (exit {proc.returncode}); "
-                                f"RVE {self._path('states', k)}; log {log_fmt.replace('@', str(line))}\n"
+                                f"RVE {self._path('states', k)}; log {log_fmt.replace('%', str(job + 2))}\n"
                                 + proc.stdout[-2000:])
             with np.load(res) as r:
                 stress.append(r["stress"])

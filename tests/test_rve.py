@@ -56,6 +56,9 @@ def test_tangent_symmetric_psd_and_predictive(checks):
     ds, pred, pert = map(np.array, (r["elastic_ds"], r["elastic_pred"], r["perturbation_pred"]))
     assert np.linalg.norm(pred - ds) < 0.10 * np.linalg.norm(ds)
     assert np.linalg.norm(pert - ds) < 0.10 * np.linalg.norm(ds)
+    relaxed = np.array(r["relaxed_ds"])  # non-affine relaxation only softens: work below Eq. 5's
+    de = np.array([2e-6, -3e-6, 1e-6])
+    assert 0 < relaxed @ de < pred @ de
 
 
 def test_commit_and_revert(checks):
@@ -78,7 +81,7 @@ def test_saved_state_steps_the_same_in_another_process(checks):
 
 
 def test_biaxial_reference_peaks_and_dilates(tmp_path, small_rve):
-    run_py("-m", "yade_rve", "reference", "--rve", small_rve, "--test", "biaxial", "--axial-strain", "0.06",
+    run_py("-m", "yade_rve", "reference", "--rve", small_rve, "--test", "biaxial", "--axial-strain", "0.15",
            "--out", str(tmp_path))
     rows = list(csv.DictReader(open(tmp_path / "response.csv")))
     ratio = np.array([float(x["q"]) / float(x["p"]) for x in rows])

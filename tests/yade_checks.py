@@ -49,7 +49,7 @@ def main(work):
     r["rotation_increment_error"] = ir["increment_error"]
 
     # small elastic increment: Eq. 5 tangent and perturbation tangent predict the stress change.
-    # Eq. 5 is the affine (upper-bound) stiffness; it is within 10% from about 400 discs (29% at 60).
+    # Eq. 5 is the affine stiffness of the packing (kt only where shear forces exist).
     big = os.path.join(work, "big.xml.bz2")
     packing.prepare(big, particles=400, pressure=1e5, seed=1)
     rve = RVE(big)
@@ -57,9 +57,11 @@ def main(work):
     dh = np.array([[de[0], de[2] / 2], [de[2] / 2, de[1]]])
     O.stringToScene(rve.converged_state)
     s_conv, d_conv = homogenise.stress_and_tangent()
-    zero, _, iz = rve.apply(np.zeros((2, 2)), steps=200)
-    sd, _, _ = rve.apply(dh, steps=200)
-    r["elastic_ds"] = (sd - zero).tolist()
+    sd, _, _ = rve.apply(dh)  # at the coupling's DEM rate (2 DEM steps for this increment)
+    r["elastic_ds"] = (sd - s_conv).tolist()
+    # over 200 DEM steps the discs relax non-affinely: softer than the affine Eq. 5 stiffness
+    zero, _, _ = rve.apply(np.zeros((2, 2)), steps=200)
+    r["relaxed_ds"] = (rve.apply(dh, steps=200)[0] - zero).tolist()
     r["elastic_pred"] = (d_conv @ de).tolist()
     r["perturbation_pred"] = (rve.perturbation_tangent(1e-6) @ de).tolist()
     r["elastic_tangent"] = d_conv.tolist()

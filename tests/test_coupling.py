@@ -1,0 +1,124 @@
+"""The dolfinx multiscale solver: elastic Newton check, Gauss-point identities, real multiscale runs."""
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import ENV, PY, ROOT, run_py
+from coupling.run import read_csv
+
+
+def elastic(mpi=0):
+    out = run_py(ROOT / "tests" / "elastic_check.py", mpi=mpi)
+    return json.loads([l for l in out.splitlines() if l.startswith("RESULT ")][-1][7:])
+
+
+@pytest.fixture(scope="module")
+def elastic_runs():
+    return elastic(), elastic(mpi=2)
+
+
+def test_linear_elastic_newton_one_iteration_matches_ufl(elastic_runs):
+    for r in elastic_runs:
+        assert r["iterations"] == 1
+        assert r["err"] < 1e-10 * r["scale"]
+    assert abs(elastic_runs[0]["top"] - elastic_runs[1]["top"]) < 1e-9 * abs(elastic_runs[0]["top"])
+
+
+def test_gauss_point_ids_stable_across_rank_counts(elastic_runs):
+    serial, par = ({(int(c), int(k)): (x, y) for c, k, x, y in r["gps"]} for r in elastic_runs)
+    assert len(serial) == 4 * 6 * 4 and set(serial) == set(par)
+    assert all(np.allclose(serial[g], par[g], atol=1e-12) for g in serial)
+    again = {(int(c), int(k)): (x, y) for c, k, x, y in elastic()["gps"]}
+    assert again == serial
+
+
+def demo(script, out, *opts, check=True, mpi=0):
+    return run_py(ROOT / "demos" / script, "--out", out, "--overwrite", *opts, check=check, mpi=mpi)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory, cache):
+    out = tmp_path_factory.mktemp("short") / "out"
+    log = demo("single_element.py", out, "--particles", "60", "--steps", "3", "--strain-per-step", "2e-3",
+               "--checkpoint-every", "1", "--no-reference")
+    return out, log
+
+
+def test_short_multiscale_run_converges_and_writes_outputs(short_run):
+    out, log = short_run
+    r = read_csv(out / "response.csv")
+    assert list(r["step"]) == [0, 1, 2, 3]
+    assert np.all(r["iterations"][1:] >= 1) and np.all(r["residual"][1:] < 1e-3)
+    assert np.allclose(r["axial_strain"], [0, -2e-3, -4e-3, -6e-3], atol=1e-12)
+    assert np.all(np.abs(r["sxx"] + 1e5) < 0.01e5)                 # lateral pressure held
+    assert np.all(np.diff(-r["syy"]) > 0)                           # compression hardens
+    assert np.all((r["void_ratio"][1:] > 0.1) & (r["void_ratio"][1:] < 0.4))
+    for k in (1, 2, 3):                                             # committed states, one per Gauss point
+        assert sorted(os.listdir(out / "states" / f"step_{k}")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
+    assert "iteration 1: residual" in log and "load step 3/3" in log and "left" in log
+    cfg = json.load(open(out / "config.json"))
+    assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
+
+
+def test_fields_xdmf_reads_back_as_cell_data(short_run):
+    import meshio
+    out, _ = short_run
+    # meshio sees the mesh and one temporal collection (dolfinx writes one per field)
+    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
+        points, cells = reader.read_points_cells()
+        assert len(points) == 4 and cells[0].type == "quad" and len(cells[0].data) == 1
+        t, point_data, cell_data = reader.read_data(reader.num_steps - 1)
+        assert point_data or cell_data
+    # ParaView sees every field, as cell data, at every step
+    code = ("from paraview.simple import *\n"
+            f"r = XDMFReader(FileNames=[{str(out / 'fields.xdmf')!r}]); r.UpdatePipeline()\n"
+            "print('FIELDS', sorted(r.CellData.keys()), sorted(r.PointData.keys()), list(r.TimestepValues))")
+    p = subprocess.run(["pvpython", "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
+    line = [l for l in p.stdout.splitlines() if l.startswith("FIELDS")][-1]
+    cell, point, times = eval(line[7:].replace("] [", "], [").join(["(", ")"]))
+    assert {"stress", "p", "q", "void_ratio", "deviatoric_strain", "particle_rotation", "coordination",
+            "fabric_anisotropy"} <= set(cell)
+    assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
+
+
+def test_batch_backend_matches_persistent(tmp_path, cache):
+    runs = {}
+    for backend in ("persistent", "batch"):
+        demo("single_element.py", tmp_path / backend, "--particles", "60", "--steps", "2", "--strain-per-step",
+             "2e-3", "--backend", backend, "--no-reference", "--checkpoint-every", "0")
+        runs[backend] = read_csv(tmp_path / backend / "response.csv")
+    a, b = runs["persistent"], runs["batch"]
+    for col in a:
+        if col != "wall_seconds":
+            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(a[col]).max())), col
+
+
+def test_single_element_matches_pure_dem(tmp_path, cache):
+    log = demo("single_element.py", tmp_path / "se", "--steps", "10", "--strain-per-step", "1e-3")
+    ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
+    from coupling.compare import deviations
+    rms, dev_ev = deviations(ms, ref)
+    assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)
+    assert "q/p RMS deviation" in log and (tmp_path / "se" / "response.png").stat().st_size > 10000
+
+
+@pytest.mark.parametrize("opts,name", [(["--particles", "5"], "--particles"), (["--backend", "foo"], "--backend"),
+                                       (["--mesh", "0", "2"], "--mesh"), (["--pressure", "-1"], "--pressure"),
+                                       (["--steps", "0"], "--steps")])
+def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_existing_output_is_not_overwritten(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "response.csv").write_text("precious\n")
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(out)], capture_output=True,
+                       text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and "--overwrite" in p.stderr
+    assert (out / "response.csv").read_text() == "precious\n"
