@@ -28,11 +28,11 @@ from yade_rve.files import atomic_write_text
 from .solver import MultiscaleSolver, NewtonOptions, NonConvergence
 
 RESPONSE_COLUMNS = ("step", "axial_strain", "lateral_strain", "volumetric_strain", "sxx", "syy", "p", "q",
-                    "iterations", "residual", "correction", "cuts", "wall_seconds", "dem_steps",
+                    "iterations", "residual", "correction", "cuts", "wall_seconds",
                     "void_ratio", "coordination", "rotation", "sliding")
 
 
-def add_common_options(ap, steps, strain, mesh, particles):
+def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     """Options shared by the demos; defaults are each demo's quick run."""
     ap.add_argument("--out", default="out", help="output folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -46,10 +46,10 @@ def add_common_options(ap, steps, strain, mesh, particles):
     ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
     ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
-    ap.add_argument("--rtol", type=float, default=1e-3, help="relative residual tolerance")
+    ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
     ap.add_argument("--max-iter", type=int, default=15)
-    ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (0: never)")
+    ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (always at the first and last; 0: only those)")
     ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
     return ap
 
@@ -157,9 +157,12 @@ def run(specimen, args, title):
     log(f"  {n_gp} Gauss points; set-up {time.perf_counter() - t_start:.1f} s")
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))
     acc_dev = np.zeros(solver.q.n)
+    prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
     rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
-                 wall_seconds=0.0, dem_steps=0)]
-    fields.write(0.0, cell_fields(solver, np.zeros(solver.q.n), None))
+                 wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation", "sliding")})]
+    from yade_rve.exchange import MICRO_KEYS
+    micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
+    fields.write(0.0, cell_fields(solver, np.zeros(solver.q.n), micro0))
     try:
         for k in range(1, args.steps + 1):
             t0 = time.perf_counter()
@@ -171,13 +174,12 @@ def run(specimen, args, title):
             micro = solver.micro
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
-                       correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0,
-                       dem_steps=0)
+                       correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation", "sliding"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
             rows.append(row)
             fields.write(float(k), cell_fields(solver, acc_dev, micro))
-            if args.checkpoint_every and (k % args.checkpoint_every == 0 or k == args.steps):
+            if k in (1, args.steps) or (args.checkpoint_every and k % args.checkpoint_every == 0):
                 solver.farm.save_states(os.path.join(out, "states", f"step_{k}"))
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
@@ -191,9 +193,34 @@ def run(specimen, args, title):
         solver.close()
         sys.exit(3)
     fields.close()
+    if args.backend != "elastic":
+        micro_output(solver, out, acc_dev, args.steps)
     solver.close()
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+def micro_output(solver, out, acc_dev, last_step):
+    """Force-chain VTK and rose diagrams (Fig. 6) of the least and most sheared and the most dilated
+    Gauss points, at the first and last step, into ``out/micro/`` (made by the YADE side)."""
+    from .rve_files import yade_rve
+    from yade_rve.exchange import state_file_name
+    comm = solver.comm
+    rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"]]), root=0)
+    if comm.rank != 0:
+        return
+    rows = np.vstack(rows)
+    picks = {"least_sheared": np.argmin(rows[:, 2]), "most_sheared": np.argmax(rows[:, 2]),
+             "most_dilated": np.argmax(rows[:, 3])}
+    lines = ["role,cell,point,deviatoric_strain,void_ratio"]
+    for role, i in picks.items():
+        gp = (int(rows[i, 0]), int(rows[i, 1]))
+        lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
+        for step in sorted({1, last_step}):
+            state = os.path.join(out, "states", f"step_{step}", state_file_name(gp))
+            yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
+                     "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
+    atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")
 
 
 def cell_fields(solver, acc_dev, micro):
@@ -207,7 +234,7 @@ def cell_fields(solver, acc_dev, micro):
     names = {"void_ratio": "void_ratio", "rotation": "particle_rotation", "coordination": "coordination",
              "anisotropy": "fabric_anisotropy"}
     for key, name in names.items():
-        out[name] = q.cell_mean(micro[key]) if micro is not None else np.zeros(q.n_own)
+        out[name] = q.cell_mean(micro[key])
     return out
 
 

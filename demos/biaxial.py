@@ -13,7 +13,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from coupling import run, compare  # noqa: E402
 from coupling.specimen import BiaxialSpecimen  # noqa: E402
 
-QUICK = dict(mesh=[2, 4], particles=100, steps=20, strain=2.5e-3)
+QUICK = dict(mesh=[2, 4], particles=100, steps=20, strain=2.5e-3, rtol=1e-2)
 PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3)
 
 

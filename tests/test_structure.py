@@ -26,7 +26,7 @@ def test_setup_lists_every_package():
     text = (ROOT / "scripts" / "setup.sh").read_text()
     for p in ("python3-dolfinx", "yade", "python3-mpi4py", "python3-h5py", "python3-meshio", "python3-numpy",
               "python3-matplotlib", "python3-pytest", "paraview"):
-        assert re.search(rf"(^|\s){re.escape(p)}(\s|\")", text), p
+        assert re.search(rf"(^|[\s\"]){re.escape(p)}(\s|\")", text), p
 
 
 def test_coupling_never_imports_yade_and_yade_rve_never_dolfinx():

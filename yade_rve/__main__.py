@@ -49,6 +49,10 @@ def parser():
     rf.add_argument("--constant-volume", action="store_true")
     rf.add_argument("--strain-per-step", type=_positive(float), default=1e-5)
     rf.add_argument("--out", required=True, help="output folder (response.csv)")
+    mo = sub.add_parser("micro", help="force-chain VTK and contact-normal rose diagram of an RVE state")
+    mo.add_argument("--rve", required=True, help="RVE state .xml.bz2")
+    mo.add_argument("--out", required=True, help="output folder")
+    mo.add_argument("--name", default="rve", help="file name prefix")
     sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
     return ap
 
@@ -85,6 +89,10 @@ def main(argv=None):
         return 0
     check_rve_file(args.rve)
     os.makedirs(args.out, exist_ok=True)
+    if args.cmd == "micro":
+        from . import micro_output
+        print(json.dumps(micro_output.write_micro(args.rve, args.out, args.name)))
+        return 0
     if not os.access(args.out, os.W_OK):
         sys.exit(f"error: --out {args.out}: not writable")
     from . import reference
