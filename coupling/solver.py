@@ -93,14 +93,16 @@ class MultiscaleSolver:
         self.vertices = {name: dmesh.locate_entities_boundary(msh, 0, m) for name, m in boundaries.items()}
         self.du, self.u = fem.Function(self.V, name="increment"), fem.Function(self.V, name="displacement")
         self.ddu = fem.Function(self.V)
-        # Dirichlet conditions on step increments, one Constant per condition
+        # Dirichlet conditions on step increments, one function on the collapsed subspace per condition
+        # (a Constant would not do for serendipity elements, whose edge dofs are moments)
         self.bc_specs, self.bc_values, self.bcs = list(bcs), [], []
         for bc in self.bc_specs:
             sub = self.V.sub(bc.component)
-            dofs = self._dofs(bc.where, sub)
-            c = fem.Constant(msh, PETSc.ScalarType(0.0))
-            self.bc_values.append(c)
-            self.bcs.append(fem.dirichletbc(c, dofs, sub))
+            collapsed, _ = sub.collapse()
+            g = fem.Function(collapsed)
+            dofs = self._dofs(bc.where, (sub, collapsed))
+            self.bc_values.append(g)
+            self.bcs.append(fem.dirichletbc(g, dofs, sub))
         # forms: residual = internal - external; Jacobian from the quadrature tangent
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         facet_tags = self._facet_tags([ld.where for ld in loads])
@@ -230,11 +232,16 @@ class MultiscaleSolver:
             s = max(s, e.norm())
         return max(s, 1e-30)
 
+    def set_dirichlet(self, fraction):
+        """Set every Dirichlet increment to ``fraction`` of its per-step value."""
+        for bc, g in zip(self.bc_specs, self.bc_values):
+            value = bc.per_step * fraction
+            g.interpolate(lambda x: np.full(x.shape[1], value))
+
     def _newton(self, fraction):
         """Try one (sub)step of ``fraction`` of a full step; return (converged, iterations, history)."""
         opt = self.options
-        for bc, c in zip(self.bc_specs, self.bc_values):
-            c.value = bc.per_step * fraction
+        self.set_dirichlet(fraction)
         self.du.x.array[:] = 0.0
         self.q.set(self.stress_conv, self.tangent_conv)
         history = []

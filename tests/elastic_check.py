@@ -1,5 +1,6 @@
 """FEM-side check run serially or under mpirun: the Newton loop on a linear elastic quadrature material.
 
+Usage: elastic_check.py [FAMILY DEGREE QDEGREE] (default CG 1 2: Q1 with 2x2 Gauss points).
 Prints (rank 0) a JSON line: iterations of one load step, max |du - du_UFL|, the
 Gauss-point identities with their physical coordinates, and the top reaction.
 """
@@ -22,12 +23,13 @@ from coupling.solver import MultiscaleSolver, NewtonOptions  # noqa: E402
 from coupling.specimen import BiaxialSpecimen  # noqa: E402
 
 comm = MPI.COMM_WORLD
+family, degree, qdegree = (sys.argv[1], int(sys.argv[2]), int(sys.argv[3])) if len(sys.argv) > 3 else ("CG", 1, 2)
 spec = BiaxialSpecimen(nx=4, ny=6, pressure=2e4, strain_per_step=1e-3)
 solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, 1e7, 0.3),
-                          spec.dirichlet(), spec.loads(), options=NewtonOptions(), log=lambda *a, **k: None)
+                          spec.dirichlet(), spec.loads(), element=(family, degree), qdegree=qdegree,
+                          options=NewtonOptions(), log=lambda *a, **k: None)
 # the same problem written in UFL, solved on the same (initial) mesh
-for bc, c in zip(solver.bc_specs, solver.bc_values):
-    c.value = bc.per_step
+solver.set_dirichlet(1.0)
 C = ufl.as_matrix(solver.farm.C.tolist())
 V = solver.V
 u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
@@ -48,5 +50,5 @@ gps = comm.gather(np.column_stack([solver.q.gps, xg]).tolist(), root=0)
 top = solver.boundary_force("top", 1)
 solver.close()
 if comm.rank == 0:
-    print("RESULT " + json.dumps(dict(iterations=rep.iterations, err=err, scale=scale, top=top,
+    print("RESULT " + json.dumps(dict(iterations=rep.iterations, err=err, scale=scale, top=top, nq=solver.q.nq,
                                       gps=[g for part in gps for g in part])))

@@ -10,8 +10,8 @@ from conftest import ENV, PY, ROOT, run_py
 from coupling.run import read_csv
 
 
-def elastic(mpi=0):
-    out = run_py(ROOT / "tests" / "elastic_check.py", mpi=mpi)
+def elastic(*element, mpi=0):
+    out = run_py(ROOT / "tests" / "elastic_check.py", *element, mpi=mpi)
     return json.loads([l for l in out.splitlines() if l.startswith("RESULT ")][-1][7:])
 
 
@@ -25,6 +25,12 @@ def test_linear_elastic_newton_one_iteration_matches_ufl(elastic_runs):
         assert r["iterations"] == 1
         assert r["err"] < 1e-10 * r["scale"]
     assert abs(elastic_runs[0]["top"] - elastic_runs[1]["top"]) < 1e-9 * abs(elastic_runs[0]["top"])
+
+
+@pytest.mark.parametrize("element,nq", [(("CG", 2, 4), 9), (("S", 2, 3), 4)])
+def test_quadratic_elements_with_matching_rules(element, nq):
+    r = elastic(*element)
+    assert r["iterations"] == 1 and r["err"] < 1e-10 * r["scale"] and r["nq"] == nq
 
 
 def test_gauss_point_ids_stable_across_rank_counts(elastic_runs):
@@ -93,7 +99,7 @@ def test_batch_backend_matches_persistent(tmp_path, cache):
     a, b = runs["persistent"], runs["batch"]
     for col in a:
         if col != "wall_seconds":
-            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(a[col]).max())), col
+            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12, equal_nan=True), col
 
 
 def test_single_element_matches_pure_dem(tmp_path, cache):
@@ -122,3 +128,19 @@ def test_existing_output_is_not_overwritten(tmp_path):
                        text=True, env=ENV, timeout=120)
     assert p.returncode == 2 and "--overwrite" in p.stderr
     assert (out / "response.csv").read_text() == "precious\n"
+
+
+def test_two_ranks_give_the_serial_response(tmp_path, cache):
+    runs = []
+    for n in (1, 2):
+        demo("biaxial.py", tmp_path / f"r{n}", "--mesh", "2", "2", "--particles", "60", "--steps", "2",
+             "--no-reference", "--checkpoint-every", "0", mpi=n)
+        runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
+    a, b = runs
+    assert len(os.listdir(tmp_path / "r2" / "states" / "step_2")) == 16   # every Gauss point once
+    for col in a:
+        if col in ("wall_seconds",):
+            continue
+        # residual and correction are ratios of norms of nearly cancelling vectors: 1e-6
+        tol = 1e-6 if col in ("residual", "correction") else 1e-8
+        assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12), col

@@ -40,7 +40,7 @@ class MixedControl:
     component: (0, 0) sxx, (1, 1) syy, (0, 1) sxy.
     """
 
-    def __init__(self, strain_per_step=1e-5, chunk=10, gain=5):
+    def __init__(self, strain_per_step=1e-5, chunk=2, gain=10):
         self.rate = strain_per_step
         self.chunk = chunk
         self.gain = gain
