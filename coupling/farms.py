@@ -63,6 +63,7 @@ class ElasticFarm:
         self.C = np.array([[lam + 2 * mu, lam, 0], [lam, lam + 2 * mu, 0], [0, 0, mu]])
         self.stress = np.tile(np.asarray(stress0, float), (len(self.gps), 1))
         self._trial = None
+        self.timing = {}
 
     def evaluate(self, dH):
         eps = np.stack([dH[:, 0, 0], dH[:, 1, 1], dH[:, 0, 1] + dH[:, 1, 0]], axis=1)
@@ -112,7 +113,8 @@ class PersistentFarm:
             self.logs.append(log)
         self.owner = {k: i % max(workers, 1) for i, k in enumerate(self.keys)}
         self.cost = {k: 1.0 for k in self.keys}
-        self.timing = dict(dem_seconds=0.0, exchange_seconds=0.0, migrate_seconds=0.0)
+        self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
+                           migrate_seconds=0.0, workers=len(self.procs))
         states = rve_states if isinstance(rve_states, dict) else {k: str(rve_states) for k in self.keys}
         self._all({w: {"cmd": "load", "rves": {k: states[k] for k in self.keys if self.owner[k] == w},
                        "strain_per_step": strain_per_step, "relax_tol": relax_tol}
@@ -151,15 +153,17 @@ class PersistentFarm:
         _check_finite(self.gps, stress, tangent)
         for k, s in zip(self.keys, info["dem_seconds"]):
             self.cost[k] = s
-        wall = time.perf_counter() - t0
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
-        self.timing["exchange_seconds"] += wall
+        self.timing["restore_seconds"] += float(info["restore_seconds"].sum())
+        self.timing["evaluate_seconds"] += time.perf_counter() - t0
         return stress, tangent, info
 
     def commit(self):
+        t0 = time.perf_counter()
         res = {}
         for part in self._all({w: {"cmd": "commit"} for w in range(len(self.procs))}).values():
             res.update(part)
+        self.timing["commit_seconds"] += time.perf_counter() - t0
         if self.rebalance_enabled:
             self._rebalance()
         return {n: np.array([res[k][n] for k in self.keys]) for n in MICRO_KEYS}
@@ -240,7 +244,8 @@ class BatchFarm:
             if os.path.abspath(src) != dst:
                 shutil.copyfile(src, dst)
         self._micro = None
-        self.timing = dict(dem_seconds=0.0, exchange_seconds=0.0)
+        self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
+                           workers=self.jobs)
         self.batch = shutil.which("yade-batch") or "/usr/bin/yade-batch"
 
     def timeout(self, dH):
@@ -289,7 +294,8 @@ class BatchFarm:
         info = np.array(info)
         self._micro = np.array(micro)
         self.timing["dem_seconds"] += float(info[:, STEP_INFO_KEYS.index("dem_seconds")].sum())
-        self.timing["exchange_seconds"] += time.perf_counter() - t0
+        self.timing["restore_seconds"] += float(info[:, STEP_INFO_KEYS.index("restore_seconds")].sum())
+        self.timing["evaluate_seconds"] += time.perf_counter() - t0
         return stress, tangent, {n: info[:, i] for i, n in enumerate(STEP_INFO_KEYS)}
 
     def commit(self):

@@ -154,7 +154,9 @@ def run(specimen, args, title):
     solver = MultiscaleSolver(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                               specimen.loads(), options=opts, log=log)
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
-    log(f"  {n_gp} Gauss points; set-up {time.perf_counter() - t_start:.1f} s")
+    setup_seconds = time.perf_counter() - t_start
+    log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
+    checkpoint_seconds = 0.0
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))
     acc_dev = np.zeros(solver.q.n)
     prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
@@ -180,7 +182,9 @@ def run(specimen, args, title):
             rows.append(row)
             fields.write(float(k), cell_fields(solver, acc_dev, micro))
             if k in (1, args.steps) or (args.checkpoint_every and k % args.checkpoint_every == 0):
+                tc = time.perf_counter()
                 solver.farm.save_states(os.path.join(out, "states", f"step_{k}"))
+                checkpoint_seconds += time.perf_counter() - tc
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
             elapsed = time.perf_counter() - t_start
@@ -193,6 +197,13 @@ def run(specimen, args, title):
         solver.close()
         sys.exit(3)
     fields.close()
+    timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
+                  checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps, **solver.timing,
+                  **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
+    summed = ("farm_dem_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
+    timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
+    if comm.rank == 0:
+        atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic":
         micro_output(solver, out, acc_dev, args.steps)
     solver.close()

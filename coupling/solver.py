@@ -127,6 +127,7 @@ class MultiscaleSolver:
         self.ksp.getPC().setFactorSolverType("mumps")
         self._geometry_dofs = self._geometry_to_dofs()
         self.step_count = 0
+        self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0)
         # initial stress and tangent: the converged RVEs under a zero increment
         stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
         self.farm.revert()
@@ -247,11 +248,16 @@ class MultiscaleSolver:
         history = []
         prev, omega = None, 1.0
         for it in range(1, opt.max_iter + 1):
+            t0 = time.perf_counter()
             self._assemble_rhs()
             self.A.zeroEntries()
             fem.petsc.assemble_matrix(self.A, self.J, bcs=self.bcs)
             self.A.assemble()
+            t1 = time.perf_counter()
             self.ksp.solve(self.b, self.ddu.vector)
+            self.timing["solve_seconds"] += time.perf_counter() - t1
+            self.timing["assemble_seconds"] += t1 - t0
+            self.timing["iterations"] += 1
             self.ddu.x.scatter_forward()
             if opt.acceleration == "aitken":
                 omega, prev = self._aitken(omega, prev)
@@ -262,8 +268,10 @@ class MultiscaleSolver:
                 self.farm.revert()
                 raise
             self.q.set(stress, tangent)
+            t0 = time.perf_counter()
             self._assemble_rhs()
             res = self.b.norm() / self._force_scale()
+            self.timing["assemble_seconds"] += time.perf_counter() - t0
             corr = omega * self.ddu.vector.norm() / max(self.du.vector.norm(), 1e-30)
             steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
             history.append((res, corr))

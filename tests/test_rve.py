@@ -102,3 +102,16 @@ def test_bad_rve_file_is_rejected(tmp_path):
     p = subprocess.run([PY, "-m", "yade_rve", "prepare", "--particles", "5", "--out", str(tmp_path / "y.xml.bz2")],
                        cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 2 and "--particles" in p.stderr
+
+
+def test_references_through_yade_batch_report_failed_jobs(tmp_path):
+    table = tmp_path / "table.txt"
+    table.write_text("particles pressure seed test strain\n30 1e5 1 'biaxial' 0.01\n30 2e5 2 'biaxial' 0.01\n"
+                     "30 1e5 3 'no-such-test' 0.01\n")
+    p = subprocess.run([PY, "-m", "yade_rve", "references", "--table", str(table), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1                                  # yade-batch itself exits 0
+    assert "table line 2: ok" in p.stdout and "table line 3: ok" in p.stdout
+    assert "table line 4: FAILED" in p.stdout
+    rows = list(csv.DictReader(open(tmp_path / "o" / "line_3" / "response.csv")))
+    assert abs(float(rows[-1]["sxx"]) + 2e5) < 0.05 * 2e5     # the pressure of its own line

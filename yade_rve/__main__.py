@@ -49,6 +49,11 @@ def parser():
     rf.add_argument("--constant-volume", action="store_true")
     rf.add_argument("--strain-per-step", type=_positive(float), default=1e-5)
     rf.add_argument("--out", required=True, help="output folder (response.csv)")
+    rb = sub.add_parser("references", help="several prepare + reference jobs through yade-batch")
+    rb.add_argument("--table", required=True, help="yade-batch table (columns: particles pressure seed loose "
+                                                  "test strain rate)")
+    rb.add_argument("--jobs", type=_positive(int), default=2)
+    rb.add_argument("--out", required=True, help="output folder (one line_<N>/ per table line)")
     mo = sub.add_parser("micro", help="force-chain VTK and contact-normal rose diagram of an RVE state")
     mo.add_argument("--rve", required=True, help="RVE state .xml.bz2")
     mo.add_argument("--out", required=True, help="output folder")
@@ -71,6 +76,35 @@ def check_rve_file(path, name="--rve"):
         sys.exit(f"error: {name} {path}: not a YADE scene")
 
 
+def run_references(args):
+    """Run the table's jobs with yade-batch; exit 1 naming every job that left no response.csv."""
+    import subprocess
+    if not os.path.isfile(args.table):
+        sys.exit(f"error: --table {args.table}: no such file")
+    lines = [l for l in open(args.table) if l.strip() and not l.lstrip().startswith("#")]
+    if len(lines) < 2:
+        sys.exit(f"error: --table {args.table}: needs a header line and at least one job line")
+    out = os.path.abspath(args.out)
+    os.makedirs(out, exist_ok=True)
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, OMP_NUM_THREADS="1", FEMXDEM_REFERENCES_OUT=out,
+               YADE_RVE_ROOT=os.path.dirname(here))
+    cmd = ["yade-batch", "-j", str(args.jobs), "--job-threads", "1", "--log", os.path.join(out, "job.%.log"),
+           os.path.abspath(args.table), os.path.join(here, "reference_job.py")]
+    proc = subprocess.run(cmd, env=env, cwd=out, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # yade-batch exits 0 even when jobs fail: check every job's result
+    table_lines = [i + 1 for i, l in enumerate(open(args.table))
+                   if l.strip() and not l.lstrip().startswith("#")][1:]
+    missing = [n for n in table_lines if not os.path.exists(os.path.join(out, f"line_{n}", "response.csv"))]
+    for n in table_lines:
+        state = "FAILED (see " + os.path.join(out, f"job.{n}.log") + ")" if n in missing else "ok"
+        print(f"table line {n}: {state}")
+    if missing:
+        print(proc.stdout[-2000:], file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv=None):
     args = parser().parse_args(argv)
     if args.cmd == "worker":
@@ -87,6 +121,8 @@ def main(argv=None):
         print(json.dumps({k: s[k] for k in ("particles", "void_ratio", "coordination", "stress_xx",
                                              "stress_yy", "stress_xy")}))
         return 0
+    if args.cmd == "references":
+        return run_references(args)
     check_rve_file(args.rve)
     os.makedirs(args.out, exist_ok=True)
     if args.cmd == "micro":

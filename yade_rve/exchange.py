@@ -19,7 +19,7 @@ framed by an 8-byte little-endian length, on pipes (never sockets).
 import pickle
 import struct
 
-STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "relax_steps", "unbalanced", "increment_error")
+STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "restore_seconds", "relax_steps", "unbalanced", "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
               "rotation", "sliding", "unbalanced")
 

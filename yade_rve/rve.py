@@ -105,6 +105,7 @@ class RVE:
         t0 = time.perf_counter()
         self._activate()
         O.stringToScene(self._converged)
+        t1 = time.perf_counter()
         steps0 = O.iter
         f0 = np.array(O.cell.trsf)
         inc = np.eye(3)
@@ -126,7 +127,8 @@ class RVE:
         if self.relax_tol is not None:
             relax_steps = self._relax()
         stress, tangent = homogenise.stress_and_tangent()
-        info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t0,
+        info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t1,
+                    restore_seconds=t1 - t0,
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
