@@ -24,7 +24,7 @@ RESULTS = os.path.join(ROOT, "benchmarks", "results")
 def run_case(name, opts, work):
     out = os.path.join(work, name)
     cmd = [os.path.join(ROOT, "scripts", "py"), os.path.join(ROOT, "demos", "biaxial.py"), "--out", out,
-           "--overwrite", "--no-reference", "--checkpoint-every", "0", *opts]
+           "--overwrite", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts]
     print("running", name, " ".join(opts), flush=True)
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if p.returncode != 0:
@@ -50,7 +50,7 @@ def run_case(name, opts, work):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--backends", nargs="+", default=["persistent", "batch"])
+    ap.add_argument("--backends", nargs="*", default=["persistent", "batch"])
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--batch-steps", type=int, default=3, help="steps for the (slow) batch backend")
     ap.add_argument("--paper-steps", type=int, default=2)

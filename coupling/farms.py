@@ -16,6 +16,7 @@ YADE object is touched here: the RVEs live in other processes.
 """
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -87,6 +88,56 @@ class ElasticFarm:
         pass
 
 
+MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
+
+
+class _Worker:
+    """One YADE worker process (``python -m yade_rve worker``) on unbuffered pipes, with its log."""
+
+    def __init__(self, index, log_dir, restart=0):
+        self.index = index
+        self.log_path = os.path.join(log_dir, f"worker_{os.getpid()}_{index}_{restart}.log")
+        self.log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen([sys.executable, "-m", "yade_rve", "worker"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self.log, env=worker_env(), cwd=ROOT,
+                                     bufsize=0)
+
+    def send(self, req):
+        exchange.send(self.proc.stdin, req)
+
+    def receive(self, deadline):
+        return exchange.receive(self.proc.stdout, deadline)
+
+    def last_gp(self):
+        """The Gauss point the worker last started to evaluate (from its log), or None."""
+        self.log.flush()
+        try:
+            with open(self.log_path, "rb") as f:
+                lines = [l for l in f.read().decode(errors="replace").splitlines() if l.startswith("evaluating ")]
+        except OSError:
+            return None
+        if not lines:
+            return None
+        c, k = lines[-1].split()[1:3]
+        return (int(c), int(k))
+
+    def stop(self, kill=False):
+        try:
+            if kill:
+                self.proc.kill()
+            else:
+                exchange.send(self.proc.stdin, {"cmd": "quit"})
+                self.proc.stdin.close()
+        except (BrokenPipeError, OSError):
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.log.close()
+
+
 class PersistentFarm:
     """W long-lived YADE worker processes, each owning a share of the Gauss points' RVEs.
 
@@ -94,64 +145,147 @@ class PersistentFarm:
     an RVE file (or one path for all).  The share of each worker is rebalanced
     at commits from the measured DEM seconds (largest first onto the least loaded),
     migrating converged states as scene strings.
+
+    Faults: a worker that dies, hangs past its deadline or answers garbage, and an
+    RVE that returns non-finite values, are detected; the worker is restarted, its
+    RVEs are reloaded from their last saved states and the committed increments since
+    are replayed (the RVE step is deterministic), and the request is redone.  The
+    same Gauss point failing MAX_FAILURES times raises :class:`FarmError`.
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 log_dir=".", rebalance=True):
+                 log_dir=".", rebalance=True, timeout=10.0):
         self.gps = np.asarray(gps)
         self.keys = [_gp_key(g) for g in self.gps]
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
         self.rebalance_enabled = rebalance
-        workers = max(1, min(int(workers), len(self.keys))) if self.keys else 0
+        self.base_timeout = timeout
+        self.log_dir = log_dir
+        nw = max(1, min(int(workers), len(self.keys))) if self.keys else 0
         os.makedirs(log_dir, exist_ok=True)
-        self.procs, self.logs = [], []
-        for w in range(workers):
-            log = open(os.path.join(log_dir, f"worker_{os.getpid()}_{w}.log"), "ab")
-            p = subprocess.Popen([sys.executable, "-m", "yade_rve", "worker"], stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE, stderr=log, env=worker_env(), cwd=ROOT)
-            self.procs.append(p)
-            self.logs.append(log)
-        self.owner = {k: i % max(workers, 1) for i, k in enumerate(self.keys)}
+        # PETSc's SIGPIPE handler would abort the run when a dead worker's pipe is written to
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+        self.workers = [_Worker(w, log_dir) for w in range(nw)]
+        self.restarts = [0] * nw
+        self.owner = {k: i % max(nw, 1) for i, k in enumerate(self.keys)}
         self.cost = {k: 1.0 for k in self.keys}
+        self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
-                           migrate_seconds=0.0, workers=len(self.procs))
+                           migrate_seconds=0.0, workers=nw, restarts=0)
         states = rve_states if isinstance(rve_states, dict) else {k: str(rve_states) for k in self.keys}
-        self._all({w: {"cmd": "load", "rves": {k: states[k] for k in self.keys if self.owner[k] == w},
-                       "strain_per_step": strain_per_step, "relax_tol": relax_tol}
-                   for w in range(len(self.procs))})
+        self.base = {k: states[k] for k in self.keys}   # last saved state file of each RVE
+        self.history = []                               # committed increments since then: [{gp: dH}]
+        self._last_dH = {}
+        self.broken = False  # set when a Gauss point failed too often: nothing more is sent
+        self._all({w: self._load_request(w) for w in range(nw)}, "load")
 
-    def _all(self, requests):
-        """Send each worker its request, then gather all answers (workers run concurrently)."""
-        for w, req in requests.items():
-            exchange.send(self.procs[w].stdin, req)
-        out = {}
-        for w in requests:
-            try:
-                ans = exchange.receive(self.procs[w].stdout)
-            except EOFError:
-                raise FarmError(f"YADE worker {w} (pid {self.procs[w].pid}) died; log {self.logs[w].name}")
-            if not ans["ok"]:
-                raise FarmError(f"YADE worker {w} failed: {ans['error']}; log {self.logs[w].name}")
-            out[w] = ans["result"]
-        return out
+    def _load_request(self, w, keys=None):
+        keys = [k for k in self.keys if self.owner[k] == w] if keys is None else keys
+        return {"cmd": "load", "rves": {k: self.base[k] for k in keys}, "strain_per_step": self.strain_per_step,
+                "relax_tol": self.relax_tol}
+
+    def _deadline(self, w, kind):
+        """Time allowed for worker w's answer: a base plus 5 x its RVEs' last measured cost."""
+        mine = [self.cost[k] for k in self.keys if self.owner[k] == w]
+        per = 0.5 if kind == "load" else 1.0
+        return time.monotonic() + self.base_timeout + 5 * per * sum(mine) + (60 if kind == "load" else 0)
+
+    def _all(self, requests, kind):
+        """Send each worker its request, gather the answers (workers run concurrently), recover faults."""
+        pending, results = dict(requests), {}
+        while pending:
+            for w, req in pending.items():
+                try:
+                    self.workers[w].send(req)
+                except (BrokenPipeError, OSError):
+                    pass  # found dead when its answer is missing
+            t_sent = time.monotonic()
+            deadlines = {w: self._deadline(w, kind) for w in pending}
+            faults = {}
+            for w in pending:
+                try:
+                    ans = self.workers[w].receive(deadlines[w])
+                except exchange.Timeout:
+                    faults[w] = (f"gave no answer within {deadlines[w] - t_sent:.0f} s (hung)", None)
+                    continue
+                except (EOFError, OSError):
+                    code = self.workers[w].proc.poll()
+                    faults[w] = (f"died (exit status {code})", None)
+                    continue
+                except Exception as e:  # garbled frame or pickle
+                    faults[w] = (f"sent a garbled answer ({type(e).__name__}: {e})", None)
+                    continue
+                if not ans["ok"]:
+                    raise FarmError(f"YADE worker {w} failed: {ans['error']}; log {self.workers[w].log_path}")
+                bad = self._non_finite(ans["result"]) if kind == "evaluate" else None
+                if bad is not None:
+                    faults[w] = (f"returned non-finite stress or tangent at Gauss point {bad}", bad)
+                    continue
+                results[w] = ans["result"]
+            for w, (why, gp) in faults.items():
+                self._recover(w, why, gp, kind)
+            pending = {w: requests[w] for w in faults}
+        return results
+
+    @staticmethod
+    def _non_finite(result):
+        for gp, (stress, tangent, _) in result.items():
+            if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
+                return gp
+        return None
+
+    def _recover(self, w, why, gp, kind):
+        """Count the failure against its Gauss point, then restart worker w from saved states + replay."""
+        worker = self.workers[w]
+        gp = gp or worker.last_gp()
+        culprits = [gp] if gp in self.failures else [k for k in self.keys if self.owner[k] == w]
+        for k in culprits:
+            self.failures[k] += 1
+            if self.failures[k] >= MAX_FAILURES:
+                worker.stop(kill=True)
+                self.broken = True
+                raise FarmError(f"RVE at Gauss point {k} failed {self.failures[k]} times (last: worker {why}); "
+                                f"RVE file {self.base[k]}, {len(self.history)} committed steps since; "
+                                f"log {worker.log_path}")
+        print(f"  RVE worker {w} {why}; restarting it from the saved states (+{len(self.history)} steps)",
+              file=sys.stderr, flush=True)
+        worker.stop(kill=True)
+        self.restarts[w] += 1
+        self.timing["restarts"] += 1
+        self.workers[w] = _Worker(w, self.log_dir, self.restarts[w])
+        keys = [k for k in self.keys if self.owner[k] == w]
+        if kind == "load":
+            return  # the load request itself is resent
+        self._one(w, self._load_request(w, keys))
+        for dh in self.history:
+            self._one(w, {"cmd": "evaluate", "dH": {k: dh[k] for k in keys}})
+            self._one(w, {"cmd": "commit"})
+        if kind == "commit":  # the trial being committed was lost with the worker: recompute it
+            self._one(w, {"cmd": "evaluate", "dH": {k: self._last_dH[k] for k in keys}})
+
+    def _one(self, w, req):
+        """A request to one worker during recovery (a fault here counts like any other)."""
+        kind = req["cmd"]
+        return self._all({w: req}, kind)[w]
 
     def _by_worker(self, values):
-        req = {w: {} for w in range(len(self.procs))}
+        req = {w: {} for w in range(len(self.workers))}
         for k, v in zip(self.keys, values):
             req[self.owner[k]][k] = v
         return req
 
     def evaluate(self, dH):
         t0 = time.perf_counter()
+        self._last_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
         res = {}
-        for part in self._all({w: {"cmd": "evaluate", "dH": d}
-                               for w, d in self._by_worker(list(dH)).items()}).values():
+        for part in self._all({w: {"cmd": "evaluate", "dH": d} for w, d in self._by_worker(list(dH)).items()},
+                              "evaluate").values():
             res.update(part)
         stress = np.array([res[k][0] for k in self.keys]).reshape(-1, 3)
         tangent = np.array([res[k][1] for k in self.keys]).reshape(-1, 3, 3)
         info = {n: np.array([res[k][2][n] for k in self.keys]) for n in STEP_INFO_KEYS}
         _check_finite(self.gps, stress, tangent)
-        for k, s in zip(self.keys, info["dem_seconds"]):
+        for k, s in zip(self.keys, info["dem_seconds"] + info["restore_seconds"]):
             self.cost[k] = s
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
         self.timing["restore_seconds"] += float(info["restore_seconds"].sum())
@@ -161,8 +295,9 @@ class PersistentFarm:
     def commit(self):
         t0 = time.perf_counter()
         res = {}
-        for part in self._all({w: {"cmd": "commit"} for w in range(len(self.procs))}).values():
+        for part in self._all({w: {"cmd": "commit"} for w in range(len(self.workers))}, "commit").values():
             res.update(part)
+        self.history.append(self._last_dH)
         self.timing["commit_seconds"] += time.perf_counter() - t0
         if self.rebalance_enabled:
             self._rebalance()
@@ -170,7 +305,7 @@ class PersistentFarm:
 
     def _rebalance(self, threshold=1.1):
         """Move RVEs so that the workers' summed DEM seconds are within ``threshold`` of each other."""
-        nw = len(self.procs)
+        nw = len(self.workers)
         if nw < 2:
             return
         load = np.zeros(nw)
@@ -186,39 +321,33 @@ class PersistentFarm:
             new_load[w] += self.cost[k]
         moves = {w: [k for k in self.keys if self.owner[k] == w and new_owner[k] != w] for w in range(nw)}
         exported = {}
-        for part in self._all({w: {"cmd": "export", "gps": ks} for w, ks in moves.items() if ks}).values():
+        for part in self._all({w: {"cmd": "export", "gps": ks} for w, ks in moves.items() if ks},
+                              "export").values():
             exported.update(part)
         loads = {w: {} for w in range(nw)}
         for k, s in exported.items():
             loads[new_owner[k]][k] = s
         self._all({w: {"cmd": "load", "rves": r, "strain_per_step": self.strain_per_step,
-                       "relax_tol": self.relax_tol} for w, r in loads.items() if r})
+                       "relax_tol": self.relax_tol} for w, r in loads.items() if r}, "migrate")
         self.owner = new_owner
         self.timing["migrate_seconds"] += time.perf_counter() - t0
 
     def revert(self):
-        self._all({w: {"cmd": "revert"} for w in range(len(self.procs))})
+        if not self.broken:
+            self._all({w: {"cmd": "revert"} for w in range(len(self.workers))}, "revert")
 
     def save_states(self, folder):
         os.makedirs(folder, exist_ok=True)
-        self._all({w: {"cmd": "save", "paths": {k: os.path.join(folder, exchange.state_file_name(k))
-                                                  for k in ks}}
-                   for w, ks in self._by_worker(self.keys).items()})
+        paths = {k: os.path.join(folder, exchange.state_file_name(k)) for k in self.keys}
+        self._all({w: {"cmd": "save", "paths": {k: paths[k] for k in ks}}
+                   for w, ks in self._by_worker(self.keys).items()}, "save")
+        self.base, self.history = paths, []
 
     def close(self):
-        for p in self.procs:
-            try:
-                exchange.send(p.stdin, {"cmd": "quit"})
-                p.stdin.close()
-            except (BrokenPipeError, OSError):
-                pass
-        for p, log in zip(self.procs, self.logs):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-            log.close()
-        self.procs = []
+        for wk in self.workers:
+            if not wk.log.closed:
+                wk.stop(kill=self.broken)
+        self.workers = []
 
 
 class BatchFarm:
@@ -244,59 +373,91 @@ class BatchFarm:
             if os.path.abspath(src) != dst:
                 shutil.copyfile(src, dst)
         self._micro = None
+        self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
                            workers=self.jobs)
         self.batch = shutil.which("yade-batch") or "/usr/bin/yade-batch"
 
-    def timeout(self, dH):
-        """Seconds allowed for one evaluation: dispatch (0.5 s a job), start-up and DEM, with a wide margin."""
+    def timeout(self, dH, n_jobs):
+        """Seconds allowed for one yade-batch run: dispatch (0.5 s a job), start-up and DEM, with a margin."""
         steps = np.max(np.abs(dH)) / self.strain_per_step
-        return 120 + len(self.keys) * (5 + steps * 0.005) / self.jobs
+        return 30 + n_jobs * (0.5 + (3 + steps * 0.003) / self.jobs)
 
     def _path(self, kind, k, ext=".xml.bz2"):
         return os.path.join(self.dirs[kind], exchange.state_file_name(k).replace(".xml.bz2", ext))
 
     def evaluate(self, dH):
         t0 = time.perf_counter()
-        for k in self.keys:
+        dH = {k: d for k, d in zip(self.keys, dH)}
+        results, todo = {}, list(self.keys)
+        while todo:
+            got, why = self._run_jobs(todo, dH)
+            results.update(got)
+            todo = [k for k in todo if k not in got]
+            for k in todo:
+                self.failures[k] += 1
+                if self.failures[k] >= MAX_FAILURES:
+                    raise FarmError(f"RVE at Gauss point {k} failed {self.failures[k]} times (last: {why[k]}); "
+                                    f"RVE file {self._path('states', k)}; log {self._log(k)}")
+            if todo:
+                print(f"  yade-batch: {len(todo)} job(s) failed ({why[todo[0]]}); running them again",
+                      file=sys.stderr, flush=True)
+        stress = np.array([results[k]["stress"] for k in self.keys])
+        tangent = np.array([results[k]["tangent"] for k in self.keys])
+        info = np.array([results[k]["info"] for k in self.keys])
+        self._micro = np.array([results[k]["micro"] for k in self.keys])
+        self.timing["dem_seconds"] += float(info[:, STEP_INFO_KEYS.index("dem_seconds")].sum())
+        self.timing["restore_seconds"] += float(info[:, STEP_INFO_KEYS.index("restore_seconds")].sum())
+        self.timing["evaluate_seconds"] += time.perf_counter() - t0
+        return stress, tangent, {n: info[:, i] for i, n in enumerate(STEP_INFO_KEYS)}
+
+    def _log(self, k):
+        return os.path.join(self.dirs["logs"], f"job.{exchange.state_file_name(k)[:-8]}.log")
+
+    def _run_jobs(self, keys, dH):
+        """One yade-batch run for ``keys``; return ({key: result dict}, {key: why it failed})."""
+        for k in keys:
             for p in (self._path("results", k, ".npz"), self._path("trial", k)):
                 if os.path.exists(p):
                     os.remove(p)
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
-            f.write("state trial result dh00 dh01 dh10 dh11 rate relax\n")
-            for k, d in zip(self.keys, dH):
-                f.write(" ".join([repr(self._path("states", k)), repr(self._path("trial", k)),
-                                  repr(self._path("results", k, ".npz"))] + [repr(float(x)) for x in d.ravel()]
+            f.write("description state trial result dh00 dh01 dh10 dh11 rate relax\n")
+            for k in keys:
+                f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path("states", k)),
+                                  repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
+                                 + [repr(float(x)) for x in np.ravel(dH[k])]
                                  + [repr(float(self.strain_per_step)), repr(self.relax_tol)]) + "\n")
-        log_fmt = os.path.join(self.dirs["logs"], "job.%.log")  # % = the job's table line
-        cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log", log_fmt, table,
+        cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
+               os.path.join(self.dirs["logs"], "job.@.log"), table,
                os.path.join(os.path.dirname(exchange.__file__), "batch_job.py")]
+        timeout = self.timeout(np.array([dH[k] for k in keys]), len(keys))
+        proc = subprocess.Popen(cmd, env=worker_env(), cwd=self.dirs["results"], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
         try:  # yade-batch waits forever if one of its job threads dies: bound it
-            proc = subprocess.run(cmd, env=worker_env(), cwd=self.dirs["results"], stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, timeout=self.timeout(dH))
-        except subprocess.TimeoutExpired as e:
-            raise FarmError(f"yade-batch did not finish in {e.timeout:.0f} s; logs in {self.dirs['logs']}")
-        stress, tangent, info, micro = [], [], [], []
-        for job, k in enumerate(self.keys):
+            proc.communicate(timeout=timeout)
+            hung = False
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, 9)
+            proc.communicate()
+            hung = True
+        got, why = {}, {}
+        for k in keys:
             res = self._path("results", k, ".npz")
-            if not os.path.exists(res):
-                raise FarmError(f"yade-batch job for Gauss point {k} left no result (exit {proc.returncode}); "
-                                f"RVE {self._path('states', k)}; log {log_fmt.replace('%', str(job + 2))}\n"
-                                + proc.stdout[-2000:])
-            with np.load(res) as r:
-                stress.append(r["stress"])
-                tangent.append(r["tangent"])
-                info.append(r["info"])
-                micro.append(r["micro"])
-        stress, tangent = np.array(stress), np.array(tangent)
-        _check_finite(self.gps, stress, tangent)
-        info = np.array(info)
-        self._micro = np.array(micro)
-        self.timing["dem_seconds"] += float(info[:, STEP_INFO_KEYS.index("dem_seconds")].sum())
-        self.timing["restore_seconds"] += float(info[:, STEP_INFO_KEYS.index("restore_seconds")].sum())
-        self.timing["evaluate_seconds"] += time.perf_counter() - t0
-        return stress, tangent, {n: info[:, i] for i, n in enumerate(STEP_INFO_KEYS)}
+            try:
+                with np.load(res) as r:
+                    d = {n: r[n] for n in ("stress", "tangent", "info", "micro")}
+            except FileNotFoundError:
+                why[k] = f"job hung, killed after {timeout:.0f} s" if hung else "job left no result"
+                continue
+            except Exception as e:
+                why[k] = f"garbled result ({type(e).__name__})"
+                continue
+            if not (np.all(np.isfinite(d["stress"])) and np.all(np.isfinite(d["tangent"]))):
+                why[k] = "non-finite stress or tangent"
+                continue
+            got[k] = d
+        return got, why
 
     def commit(self):
         for k in self.keys:

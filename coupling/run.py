@@ -8,7 +8,8 @@ Output folder contents:
 * ``fields.xdmf`` + ``.h5``: time series of the displacement (nodal) and cell
   fields (stress tensor, p, q, void ratio, accumulated deviatoric strain,
   mean particle rotation, coordination number, fabric anisotropy);
-* ``states/step_K/``: converged RVE states (.xml.bz2) every ``checkpoint_every`` steps;
+* ``checkpoints/step_KKKKK/``: every ``checkpoint_every`` steps (and the first and last), the
+  converged RVE states (``states/*.xml.bz2``) and the FEM state; ``--resume`` continues from the last;
 * ``logs/``: worker logs.
 """
 import argparse
@@ -23,7 +24,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from .farms import BACKENDS, make_farm
+from .farms import BACKENDS, FarmError, make_farm
 from yade_rve.files import atomic_write_text
 from .solver import MultiscaleSolver, NewtonOptions, NonConvergence
 
@@ -50,6 +51,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
     ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (always at the first and last; 0: only those)")
+    ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
+    ap.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
     ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
     return ap
 
@@ -77,9 +81,22 @@ def validate(args):
         bad("--workers", f"must be at least 1, got {args.workers}")
     if args.max_iter < 1:
         bad("--max-iter", f"must be at least 1, got {args.max_iter}")
+    if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
+        bad("--checkpoint-every/--keep-checkpoints", "must be >= 0 and >= 1")
     out = os.path.abspath(args.out)
-    if os.path.exists(out) and os.listdir(out) and not args.overwrite:
-        bad("--out", f"{out} exists and is not empty; use --overwrite to replace it")
+    if args.resume:
+        from . import checkpoint
+        if not checkpoint.completed(out):
+            bad("--resume", f"{out} holds no complete checkpoint")
+        saved = json.load(open(os.path.join(out, "config.json")))["options"]
+        for key, value in saved.items():  # the run continues with its own settings
+            if key not in ("out", "overwrite", "resume", "workers"):
+                setattr(args, key, value)
+        ranks = json.load(open(os.path.join(checkpoint.completed(out)[-1][1], "run.json")))["ranks"]
+        if ranks != MPI.COMM_WORLD.size:
+            bad("--resume", f"the checkpoint was written by {ranks} MPI rank(s), not {MPI.COMM_WORLD.size}")
+    elif os.path.exists(out) and os.listdir(out) and not args.overwrite:
+        bad("--out", f"{out} exists and is not empty; use --overwrite to replace it (or --resume)")
     parent = os.path.dirname(out)
     if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
         bad("--out", f"folder {parent} is missing or not writable")
@@ -115,9 +132,12 @@ class FieldWriter:
         self.file = io.XDMFFile(solver.comm, path, "w")
         self.file.write_mesh(solver.msh)
 
-    def write(self, t, cells):
+    def write(self, t, u, cells):
+        """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
         from .quadrature import cell_function
-        self.file.write_function(self.solver.u, t)
+        disp = self.fem.Function(self.solver.V, name="displacement")
+        disp.x.array[:] = u
+        self.file.write_function(disp, t)
         for name, values in cells.items():
             space = self.T0 if np.ndim(values) > 1 else self.V0
             self.file.write_function(cell_function(space, values, name), t)
@@ -127,52 +147,70 @@ class FieldWriter:
 
 
 def run(specimen, args, title):
-    """Run the multiscale problem of ``specimen`` with the demo's options; return the response rows."""
+    """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows."""
+    from . import checkpoint
     from .rve_files import prepared_rve
+    from yade_rve.exchange import MICRO_KEYS
     comm = MPI.COMM_WORLD
     out = os.path.abspath(args.out)
+    resume = checkpoint.completed(out)[-1] if args.resume else None
     if comm.rank == 0:
-        if os.path.exists(out) and args.overwrite:
+        if os.path.exists(out) and args.overwrite and not resume:
             shutil.rmtree(out)
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
     rve = prepared_rve(args.particles, args.pressure, args.seed) if comm.rank == 0 else None
     rve = comm.bcast(rve, root=0)
-    config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
-    if comm.rank == 0:
+    if comm.rank == 0 and not resume:
+        config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
         atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
     work = os.path.join(out, "work", f"rank{comm.rank}")
 
     def farm_factory(gps):
-        return make_farm(args.backend, gps, rve, args.workers, args.dem_strain_rate, args.relax, work)
+        states = checkpoint.state_files(resume[1], gps) if resume else rve
+        return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter)
     log(f"{title}: {args.mesh[0]} x {args.mesh[1]} elements, {args.particles}-disc RVEs, backend "
-        f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps")
+        f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
+        + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
     t_start = time.perf_counter()
     solver = MultiscaleSolver(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                               specimen.loads(), options=opts, log=log)
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
+    fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))  # on the initial mesh, before any restore
+    if resume:
+        saved, data, history = checkpoint.load(resume[1], comm.rank)
+        if not np.array_equal(data["gps"], solver.q.gps):
+            raise SystemExit(f"error: --resume {out}: the Gauss points differ from the checkpoint's")
+        solver.u.x.array[:] = data["u"]
+        solver.msh.geometry.x[:] = data["x"]
+        solver.stress_conv, solver.tangent_conv = data["stress"], data["tangent"]
+        solver.q.set(solver.stress_conv, solver.tangent_conv)
+        solver.micro = {n: data[f"micro_{n}"] for n in MICRO_KEYS}
+        solver.step_count = first = saved["step"]
+        acc_dev, rows = data["acc_dev"], saved["rows"]
+    else:
+        first, history = 0, []
+        acc_dev = np.zeros(solver.q.n)
+        prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
+        rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
+                     wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation",
+                                                                    "sliding")})]
+        micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
+        history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
     log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
     checkpoint_seconds = 0.0
-    fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))
-    acc_dev = np.zeros(solver.q.n)
-    prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
-    rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
-                 wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation", "sliding")})]
-    from yade_rve.exchange import MICRO_KEYS
-    micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
-    fields.write(0.0, cell_fields(solver, np.zeros(solver.q.n), micro0))
+    for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
+        fields.write(t, u, cells)
     try:
-        for k in range(1, args.steps + 1):
+        for k in range(first + 1, args.steps + 1):
             t0 = time.perf_counter()
             log(f"  load step {k}/{args.steps}")
-            dH = None
             rep = solver.step()
-            dH = solver.q.gradient(solver.du)
-            acc_dev += deviatoric_increment(dH)
+            acc_dev = acc_dev + deviatoric_increment(solver.q.gradient(solver.du))
             micro = solver.micro
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
@@ -180,31 +218,35 @@ def run(specimen, args, title):
             for key in ("void_ratio", "coordination", "rotation", "sliding"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
             rows.append(row)
-            fields.write(float(k), cell_fields(solver, acc_dev, micro))
-            if k in (1, args.steps) or (args.checkpoint_every and k % args.checkpoint_every == 0):
-                tc = time.perf_counter()
-                solver.farm.save_states(os.path.join(out, "states", f"step_{k}"))
-                checkpoint_seconds += time.perf_counter() - tc
+            history.append((float(k), solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro)))
+            fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
+            if k in (1, args.steps) or (args.checkpoint_every and k % args.checkpoint_every == 0):
+                tc = time.perf_counter()
+                checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
+                checkpoint_seconds += time.perf_counter() - tc
             elapsed = time.perf_counter() - t_start
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
                 f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; axial strain {resp['axial_strain']:.4f}, "
-                f"q/p {resp['q'] / resp['p']:.3f}; about {elapsed / k * (args.steps - k):.0f} s left", flush=True)
-    except NonConvergence as e:
-        log(f"error: {e}", file=sys.stderr)
+                f"q/p {resp['q'] / resp['p']:.3f}; about {elapsed / (k - first) * (args.steps - k):.0f} s left",
+                flush=True)
+    except (NonConvergence, FarmError) as e:
+        print(f"error: {e}", file=sys.stderr, flush=True)
         fields.close()
-        solver.close()
-        sys.exit(3)
+        try:
+            solver.close()
+        finally:
+            sys.exit(3 if isinstance(e, NonConvergence) else 4)
     fields.close()
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
-                  checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps, **solver.timing,
-                  **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
+                  checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps - first,
+                  **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
     summed = ("farm_dem_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
-    if args.backend != "elastic":
+    if args.backend != "elastic" and args.micro:
         micro_output(solver, out, acc_dev, args.steps)
     solver.close()
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
@@ -214,6 +256,7 @@ def run(specimen, args, title):
 def micro_output(solver, out, acc_dev, last_step):
     """Force-chain VTK and rose diagrams (Fig. 6) of the least and most sheared and the most dilated
     Gauss points, at the first and last step, into ``out/micro/`` (made by the YADE side)."""
+    from . import checkpoint
     from .rve_files import yade_rve
     from yade_rve.exchange import state_file_name
     comm = solver.comm
@@ -228,7 +271,7 @@ def micro_output(solver, out, acc_dev, last_step):
         gp = (int(rows[i, 0]), int(rows[i, 1]))
         lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
         for step in sorted({1, last_step}):
-            state = os.path.join(out, "states", f"step_{step}", state_file_name(gp))
+            state = os.path.join(checkpoint.folder(out, step), "states", state_file_name(gp))
             yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
                      "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
     atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")

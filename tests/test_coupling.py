@@ -63,7 +63,9 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert np.all(np.diff(-r["syy"]) > 0)                           # compression hardens
     assert np.all((r["void_ratio"][1:] > 0.1) & (r["void_ratio"][1:] < 0.4))
     for k in (1, 2, 3):                                             # committed states, one per Gauss point
-        assert sorted(os.listdir(out / "states" / f"step_{k}")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
+        ck = out / "checkpoints" / f"step_{k:05d}"
+        assert sorted(os.listdir(ck / "states")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
+        assert (ck / "COMPLETE").exists() and (ck / "fem_rank0.npz").exists()
     assert "iteration 1: residual" in log and "load step 3/3" in log and "left" in log
     cfg = json.load(open(out / "config.json"))
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
@@ -137,7 +139,7 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
              "--no-reference", "--checkpoint-every", "0", mpi=n)
         runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
     a, b = runs
-    assert len(os.listdir(tmp_path / "r2" / "states" / "step_2")) == 16   # every Gauss point once
+    assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 16  # each once
     for col in a:
         if col in ("wall_seconds",):
             continue

@@ -58,7 +58,7 @@ def contact_normals():
         if i.isReal:
             n = i.geom.normal
             ang.append(math.atan2(n[1], n[0]) % math.pi)
-            fn.append(np.linalg.norm(np.array(i.phys.normalForce)))
+            fn.append(i.phys.normalForce.norm())
     return np.array(ang), np.array(fn)
 
 
@@ -73,13 +73,12 @@ def micro_state():
     unbalanced force ratio).
     """
     n_real, n_slide = 0, 0
-    for i in O.interactions:
+    for i in O.interactions:  # minieigen norms: numpy conversions here would cost 25x more
         if not i.isReal:
             continue
         n_real += 1
-        fs = np.linalg.norm(np.array(i.phys.shearForce))
-        fn = np.linalg.norm(np.array(i.phys.normalForce))
-        if fn > 0 and fs >= (1 - 1e-6) * fn * i.phys.tangensOfFrictionAngle:
+        ph = i.phys
+        if ph.shearForce.norm() >= (1 - 1e-6) * ph.normalForce.norm() * ph.tangensOfFrictionAngle > 0:
             n_slide += 1
     fab = np.array(utils.fabricTensor(splitTensor=False)[0]) if n_real else np.zeros((3, 3))
     eig = np.linalg.eigvalsh(fab[:2, :2])

@@ -43,7 +43,17 @@ def serve():
                                    relax_tol=req.get("relax_tol"), own_scene=True)
                 result = sorted(rves)
             elif cmd == "evaluate":
-                result = {gp: rves[gp].apply(dh) for gp, dh in req["dH"].items()}
+                result = {}
+                for gp, dh in req["dH"].items():
+                    print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)
+                    fault = exchange.injected_fault(gp)
+                    if fault == "garble":
+                        out.write(b"\x01" * 64)
+                        out.flush()
+                    exchange.fire_fault(fault)
+                    result[gp] = rves[gp].apply(dh)
+                    if fault == "nan":
+                        result[gp] = (result[gp][0] * float("nan"),) + result[gp][1:]
             elif cmd == "commit":
                 result = {gp: r.commit() for gp, r in rves.items()}
             elif cmd == "revert":

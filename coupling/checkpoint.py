@@ -1,0 +1,88 @@
+"""Checkpoints of a run: complete or ignored, pruned to the last few.
+
+``OUT/checkpoints/step_KKKKK/`` holds ``states/rve_<cell>_<point>.xml.bz2`` (every
+converged RVE), ``fem_rank<R>.npz`` (per rank: displacement, mesh coordinates,
+converged stress and tangent, accumulated deviatoric strain, micro state and the
+history of the written fields), ``run.json`` (step and response rows) and
+``COMPLETE``, written last (after every file is fsynced), so a killed run leaves
+either a whole checkpoint or a folder without ``COMPLETE`` that is ignored.  (The RVE
+farm keeps pointing at these state files to recover faulty workers.)
+"""
+import glob
+import json
+import os
+import shutil
+
+import numpy as np
+
+from yade_rve.files import atomic_write_text
+
+PREFIX = "step_"
+
+
+def folder(out, k):
+    return os.path.join(out, "checkpoints", f"{PREFIX}{k:05d}")
+
+
+def save(out, k, solver, acc_dev, history, rows, keep):
+    """Write the checkpoint of converged step k (collective); prune to the ``keep`` newest + step 1."""
+    comm = solver.comm
+    tmp = folder(out, k)
+    if comm.rank == 0:
+        if os.path.exists(os.path.join(tmp, "COMPLETE")):
+            os.remove(os.path.join(tmp, "COMPLETE"))
+        os.makedirs(tmp, exist_ok=True)
+    comm.barrier()
+    solver.farm.save_states(os.path.join(tmp, "states"))
+    arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
+                  tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps)
+    arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})
+    for i, (t, u, cells) in enumerate(history):
+        arrays[f"h{i}_t"] = np.array(t)
+        arrays[f"h{i}_u"] = u
+        arrays.update({f"h{i}_c_{n}": v for n, v in cells.items()})
+    path = os.path.join(tmp, f"fem_rank{comm.rank}.npz")
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    comm.barrier()
+    if comm.rank == 0:
+        atomic_write_text(os.path.join(tmp, "run.json"), json.dumps(dict(step=k, ranks=comm.size, rows=rows),
+                                                                    default=float))
+        atomic_write_text(os.path.join(tmp, "COMPLETE"), "ok\n")
+        done = completed(out)
+        for old in done[:-keep] if keep > 0 else []:
+            if old[0] != 1:  # step 1 stays: the micro output compares first and last steps
+                shutil.rmtree(old[1], ignore_errors=True)
+    comm.barrier()
+
+
+def completed(out):
+    """[(step, folder)] of the complete checkpoints of ``out``, oldest first."""
+    found = []
+    for d in glob.glob(os.path.join(out, "checkpoints", PREFIX + "*")):
+        if not os.path.exists(os.path.join(d, "COMPLETE")):
+            continue
+        found.append((int(os.path.basename(d)[len(PREFIX):]), d))
+    return sorted(found)
+
+
+def load(ck, rank):
+    """(run.json dict, this rank's arrays, field history) of checkpoint folder ``ck``."""
+    run = json.load(open(os.path.join(ck, "run.json")))
+    with np.load(os.path.join(ck, f"fem_rank{rank}.npz")) as z:
+        data = {k: z[k] for k in z.files}
+    history, i = [], 0
+    while f"h{i}_t" in data:
+        pre = f"h{i}_c_"
+        cells = {k[len(pre):]: v for k, v in data.items() if k.startswith(pre)}
+        history.append((float(data[f"h{i}_t"]), data[f"h{i}_u"], cells))
+        i += 1
+    return run, data, history
+
+
+def state_files(ck, gps):
+    """{gp: RVE state file} of checkpoint ``ck`` for the Gauss points ``gps``."""
+    from yade_rve.exchange import state_file_name
+    return {(int(c), int(k)): os.path.join(ck, "states", state_file_name((c, k))) for c, k in gps}

@@ -1,0 +1,100 @@
+"""Faults in the RVE farm (real processes killed, crashed, hung, garbled) are recovered or stop cleanly."""
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import ENV, PY, ROOT
+from coupling.run import read_csv
+
+# checkpoints at steps 1 and 3 only: a fault in step 3 must replay step 2 on the restarted worker
+SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no-reference",
+         "--checkpoint-every", "0"]
+
+
+def run(out, *opts, fault=None):
+    env = dict(ENV)
+    if fault:
+        env["FEMXDEM_FAULT"] = fault
+        marker = out.parent / (out.name + ".fault")
+        marker.write_text("once")
+        env["FEMXDEM_FAULT_ONCE"] = str(marker)
+        env["FEMXDEM_FAULT_COUNTER"] = str(out.parent / (out.name + ".count"))
+    return subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(out), *SHORT, *opts],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory, cache):
+    out = tmp_path_factory.mktemp("clean") / "out"
+    p = run(out)
+    assert p.returncode == 0, p.stdout[-3000:]
+    return read_csv(out / "response.csv")
+
+
+def same(a, b, skip=("wall_seconds",)):
+    for col in a:
+        if col not in skip:
+            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12), col
+
+
+# evaluation 11 of Gauss point (0, 1) is in load step 3 (1 initial + 4 + 4 iterations before it)
+@pytest.mark.parametrize("kind", ["kill", "segv", "exit", "hang", "garble", "nan"])
+def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
+    p = run(tmp_path / "o", fault=f"{kind} 0 1 11")
+    assert p.returncode == 0, p.stdout[-3000:]
+    assert "restarting it from the saved states (+1 steps)" in p.stdout
+    same(clean, read_csv(tmp_path / "o" / "response.csv"))
+
+
+def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
+    p = run(tmp_path / "o", fault="exit 0 2 11 always")
+    assert p.returncode == 4
+    err = [l for l in p.stdout.splitlines() if l.startswith("error:")][-1]
+    assert "Gauss point (0, 2)" in err and "rve_0_2.xml.bz2" in err and ".log" in err
+    ck = tmp_path / "o" / "checkpoints" / "step_00001"                                 # last checkpoint kept
+    assert (ck / "COMPLETE").exists() and (ck / "states" / "rve_0_2.xml.bz2").exists()
+    assert list(read_csv(tmp_path / "o" / "response.csv")["step"]) == [0, 1, 2]       # rows kept
+
+
+def test_batch_job_fault_is_retried(tmp_path, clean):
+    p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")
+    assert p.returncode == 0, p.stdout[-3000:]
+    assert "running them again" in p.stdout
+    same(clean, read_csv(tmp_path / "o" / "response.csv"))
+
+
+def test_killed_run_resumes_to_the_same_response(tmp_path, cache):
+    opts = ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3", "--no-reference",
+            "--checkpoint-every", "2"]
+    whole = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(tmp_path / "whole"),
+                            *opts], env=ENV, capture_output=True, text=True, timeout=900)
+    assert whole.returncode == 0, whole.stdout[-2000:]
+    import signal
+    import time
+    out = tmp_path / "cut"
+    p = subprocess.Popen([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(out), *opts], env=ENV,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ck = out / "checkpoints" / "step_00002" / "COMPLETE"
+    t0 = time.time()
+    while not ck.exists() and p.poll() is None and time.time() - t0 < 600:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)                    # the run and its YADE workers, mid step 3
+    p.wait()
+    assert ck.exists()
+    r = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(out), "--resume"], env=ENV,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "resuming after step 2" in r.stdout
+    # every response column to 1e-9; the reported correction norm (a diagnostic) differs in its 4th digit
+    # after a resume although stresses and strains agree to all digits (see the README)
+    same(read_csv(tmp_path / "whole" / "response.csv"), read_csv(out / "response.csv"),
+         skip=("wall_seconds", "correction"))
+
+
+def test_resume_without_checkpoint_is_refused(tmp_path):
+    (tmp_path / "o").mkdir()
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), "--resume"],
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--resume" in p.stderr and "no complete checkpoint" in p.stderr
