@@ -35,7 +35,10 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     comm.barrier()
     solver.farm.save_states(os.path.join(tmp, "states"))
     arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
-                  tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps)
+                  tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
+                  frac_prev=np.array(solver.frac_prev))
+    if solver.du_prev is not None:
+        arrays["du_prev"] = solver.du_prev
     arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})
     for i, (t, u, cells) in enumerate(history):
         arrays[f"h{i}_t"] = np.array(t)

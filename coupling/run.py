@@ -49,7 +49,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
-    ap.add_argument("--max-iter", type=int, default=15)
+    ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
+    ap.add_argument("--no-predictor", dest="predictor", action="store_false",
+                    help="start each step from zero instead of the previous step's increment")
     ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (always at the first and last; 0: only those)")
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
     ap.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -171,7 +173,7 @@ def run(specimen, args, title):
         states = checkpoint.state_files(resume[1], gps) if resume else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work)
 
-    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter)
+    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor)
     log(f"{title}: {args.mesh[0]} x {args.mesh[1]} elements, {args.particles}-disc RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
@@ -189,6 +191,7 @@ def run(specimen, args, title):
         solver.stress_conv, solver.tangent_conv = data["stress"], data["tangent"]
         solver.q.set(solver.stress_conv, solver.tangent_conv)
         solver.micro = {n: data[f"micro_{n}"] for n in MICRO_KEYS}
+        solver.du_prev, solver.frac_prev = data.get("du_prev"), float(data["frac_prev"])
         solver.step_count = first = saved["step"]
         acc_dev, rows = data["acc_dev"], saved["rows"]
     else:

@@ -51,12 +51,14 @@ class Traction:
 
 @dataclass
 class NewtonOptions:
-    """Tolerances: relative residual (to the internal/reaction force scale) and relative correction."""
+    """Tolerances: residual relative to the internal/reaction force scale, and the last displacement
+    correction relative to the total displacement (from the start of the run)."""
     rtol: float = 1e-3
     utol: float = 1e-2
     max_iter: int = 15
     max_cuts: int = 4
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
+    predictor: bool = True  # start each step from the previous step's increment (one extra RVE evaluation)
     verbose: bool = True
 
 
@@ -127,6 +129,7 @@ class MultiscaleSolver:
         self.ksp.getPC().setFactorSolverType("mumps")
         self._geometry_dofs = self._geometry_to_dofs()
         self.step_count = 0
+        self.du_prev, self.frac_prev = None, 1.0  # last converged increment, for the predictor
         self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0)
         # initial stress and tangent: the converged RVEs under a zero increment
         stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
@@ -247,7 +250,17 @@ class MultiscaleSolver:
         self.q.set(self.stress_conv, self.tangent_conv)
         history = []
         prev, omega = None, 1.0
-        for it in range(1, opt.max_iter + 1):
+        evals = 0
+        if opt.predictor and self.du_prev is not None:
+            # the previous step's increment, scaled: in a steady loading path it is close to this one
+            self.du.x.array[:] = self.du_prev * (fraction / self.frac_prev)
+            stress, tangent, info = self._evaluate()
+            self.q.set(stress, tangent)
+            evals = 1
+            self._assemble_rhs()
+            res = self.b.norm() / self._force_scale()
+            self.log(f"    predictor: residual {res:.2e}", flush=True)
+        for it in range(evals + 1, opt.max_iter + 1):
             t0 = time.perf_counter()
             self._assemble_rhs()
             self.A.zeroEntries()
@@ -257,22 +270,19 @@ class MultiscaleSolver:
             self.ksp.solve(self.b, self.ddu.vector)
             self.timing["solve_seconds"] += time.perf_counter() - t1
             self.timing["assemble_seconds"] += t1 - t0
-            self.timing["iterations"] += 1
             self.ddu.x.scatter_forward()
             if opt.acceleration == "aitken":
                 omega, prev = self._aitken(omega, prev)
+            self._last_correction = self._norm(self.ddu.x.array)
             self.du.x.array[:] += omega * self.ddu.x.array
-            try:
-                stress, tangent, info = self.farm.evaluate(self.q.gradient(self.du))
-            except Exception:
-                self.farm.revert()
-                raise
+            stress, tangent, info = self._evaluate()
             self.q.set(stress, tangent)
             t0 = time.perf_counter()
             self._assemble_rhs()
             res = self.b.norm() / self._force_scale()
             self.timing["assemble_seconds"] += time.perf_counter() - t0
-            corr = omega * self.ddu.vector.norm() / max(self.du.vector.norm(), 1e-30)
+            # correction relative to the total displacement u + du (the original code's ||du||/||u||)
+            corr = omega * self._last_correction / max(self._norm(self.u.x.array + self.du.x.array), 1e-30)
             steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
             history.append((res, corr))
             self.log(f"    iteration {it}: residual {res:.2e}  correction {corr:.2e}  DEM steps {steps:.0f}",
@@ -282,8 +292,27 @@ class MultiscaleSolver:
             # the correction test is void at round-off residual (e.g. a linear material's first iteration)
             if res < opt.rtol and (corr < opt.utol or res < 1e-10):
                 self._last = (stress, tangent)
+                self.du_prev, self.frac_prev = self.du.x.array.copy(), fraction
                 return True, it, history
         return False, it, history
+
+    def _norm(self, array):
+        """Euclidean norm over all ranks of a dof array of V (owned entries).
+
+        Computed from the array itself: PETSc's cached Vec norms do not see
+        changes made through dolfinx's numpy view of the same memory.
+        """
+        n = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+        return float(np.sqrt(self.comm.allreduce(float(np.dot(array[:n], array[:n])), op=MPI.SUM)))
+
+    def _evaluate(self):
+        """The RVEs' stress, tangent and step info at the current increment (reverted on failure)."""
+        self.timing["iterations"] += 1  # counts RVE evaluations
+        try:
+            return self.farm.evaluate(self.q.gradient(self.du))
+        except Exception:
+            self.farm.revert()
+            raise
 
     def _aitken(self, omega, prev):
         """Irons-Tuck (Aitken) factor for the correction ddu, from the previous raw correction.
