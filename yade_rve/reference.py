@@ -80,10 +80,10 @@ class MixedControl:
                     void_ratio=utils.voidratio2D(zlen=O.cell.hSize[2, 2]), dem_steps=self.steps)
 
 
-def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100):
+def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100, servo_gain=10):
     """Biaxial compression: eyy strain-controlled to -|axial_strain|, sxx held at -pressure."""
     O.load(str(rve_path))
-    ctl = MixedControl(strain_per_step)
+    ctl = MixedControl(strain_per_step, gain=servo_gain)
     target = -abs(axial_strain)
     out = [ctl.row()]
     every = abs(target) / rows
