@@ -37,7 +37,8 @@ def run_case(name, opts, work):
                iterations=t["iterations"], iterations_per_step=t["iterations"] / t["steps"],
                dem_seconds=t["farm_dem_seconds"], restore_seconds=t["farm_restore_seconds"],
                fem_seconds=fem, dem_only_bound=dem_bound, workers=workers,
-               setup_seconds=t["setup_seconds"], commit_seconds=t["farm_commit_seconds"])
+               setup_seconds=t["setup_seconds"], commit_seconds=t["farm_commit_seconds"],
+               worker_rss_mb=t.get("farm_worker_rss_mb", 0.0))
     row["other_farm_seconds"] = (t["farm_evaluate_seconds"] + t["farm_commit_seconds"]
                                  - (t["farm_dem_seconds"] + t["farm_restore_seconds"]) / workers)
     row["wall_over_bound"] = row["wall_seconds"] / dem_bound

@@ -14,6 +14,18 @@ from .run import read_csv
 from .rve_files import prepared_rve, yade_rve
 
 
+def run_biaxial_with_reference(args, title):
+    """The demos' shared steps: run the biaxial specimen of ``args``, then compare with pure DEM."""
+    from .run import run
+    from .specimen import BiaxialSpecimen
+    spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
+                           strain_per_step=args.strain_per_step)
+    rows = run(spec, args, title)
+    if not args.no_reference:
+        against_reference(args, title=title)
+    return rows
+
+
 def deviations(ms, ref):
     """(relative RMS of q/p, max abs volumetric-strain difference) of multiscale vs reference columns."""
     ea, er = -ms["axial_strain"], -ref["axial_strain"]
@@ -33,7 +45,7 @@ def against_reference(args, title):
     out = os.path.abspath(args.out)
     ms = read_csv(os.path.join(out, "response.csv"))
     strain = abs(ms["axial_strain"][-1])
-    rve = prepared_rve(args.particles, args.pressure, args.seed)
+    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed)
     ref_dir = os.path.join(out, "work", "reference")
     yade_rve("reference", "--rve", rve, "--test", "biaxial", "--pressure", args.pressure, "--axial-strain",
              strain, "--strain-per-step", args.dem_strain_rate, "--out", ref_dir,

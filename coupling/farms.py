@@ -108,6 +108,16 @@ class _Worker:
     def receive(self, deadline):
         return exchange.receive(self.proc.stdout, deadline)
 
+    def rss_mb(self):
+        """Resident memory of the worker process (MB), 0 if unknown."""
+        try:
+            for line in open(f"/proc/{self.proc.pid}/status"):
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+        except OSError:
+            pass
+        return 0.0
+
     def last_gp(self):
         """The Gauss point the worker last started to evaluate (from its log), or None."""
         self.log.flush()
@@ -171,7 +181,7 @@ class PersistentFarm:
         self.cost = {k: 1.0 for k in self.keys}
         self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
-                           migrate_seconds=0.0, workers=nw, restarts=0)
+                           migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0)
         states = rve_states if isinstance(rve_states, dict) else {k: str(rve_states) for k in self.keys}
         self.base = {k: states[k] for k in self.keys}   # last saved state file of each RVE
         self.history = []                               # committed increments since then: [{gp: dH}]
@@ -299,6 +309,7 @@ class PersistentFarm:
             res.update(part)
         self.history.append(self._last_dH)
         self.timing["commit_seconds"] += time.perf_counter() - t0
+        self.timing["worker_rss_mb"] = max([self.timing["worker_rss_mb"]] + [w.rss_mb() for w in self.workers])
         if self.rebalance_enabled:
             self._rebalance()
         return {n: np.array([res[k][n] for k in self.keys]) for n in MICRO_KEYS}

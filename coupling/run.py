@@ -40,6 +40,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--mesh", nargs=2, type=int, default=mesh, metavar=("NX", "NY"))
     ap.add_argument("--particles", type=int, default=particles, help="discs per RVE")
     ap.add_argument("--seed", type=int, default=1, help="packing seed")
+    ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
+                                                "preparing one from --particles/--pressure/--seed")
     ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
     ap.add_argument("--steps", type=int, default=steps, help="load steps")
     ap.add_argument("--strain-per-step", type=float, default=strain, help="axial strain per load step")
@@ -52,7 +54,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
     ap.add_argument("--no-predictor", dest="predictor", action="store_false",
                     help="start each step from zero instead of the previous step's increment")
-    ap.add_argument("--checkpoint-every", type=int, default=5, help="save RVE states every K steps (always at the first and last; 0: only those)")
+    ap.add_argument("--checkpoint-every", type=int, default=5,
+                    help="checkpoint every K steps and at the last (0: none, except the first and last "
+                         "steps' RVE states that the micro output needs)")
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
     ap.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
@@ -81,6 +85,14 @@ def validate(args):
         bad("--backend", f"unknown backend {args.backend!r}; choose one of {', '.join(BACKENDS)}")
     if args.workers is not None and args.workers < 1:
         bad("--workers", f"must be at least 1, got {args.workers}")
+    if args.rve is not None:
+        from yade_rve.files import rve_file_problem
+        problem = rve_file_problem(args.rve)
+        if problem:
+            bad("--rve", f"{args.rve}: {problem}")
+        if not os.path.exists(args.rve[: -len(".xml.bz2")] + ".json"):
+            bad("--rve", f"{args.rve}: its summary {args.rve[:-8]}.json (written by yade_rve prepare) is missing")
+        args.rve = os.path.abspath(args.rve)
     if args.max_iter < 1:
         bad("--max-iter", f"must be at least 1, got {args.max_iter}")
     if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
@@ -162,7 +174,7 @@ def run(specimen, args, title):
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
-    rve = prepared_rve(args.particles, args.pressure, args.seed) if comm.rank == 0 else None
+    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed) if comm.rank == 0 else None)
     rve = comm.bcast(rve, root=0)
     if comm.rank == 0 and not resume:
         config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
@@ -225,7 +237,8 @@ def run(specimen, args, title):
             fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
-            if k in (1, args.steps) or (args.checkpoint_every and k % args.checkpoint_every == 0):
+            every = args.checkpoint_every
+            if (every and (k % every == 0 or k == args.steps)) or (k in (1, args.steps) and args.micro):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
                 checkpoint_seconds += time.perf_counter() - tc

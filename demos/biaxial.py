@@ -11,7 +11,6 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from coupling import run, compare  # noqa: E402
-from coupling.specimen import BiaxialSpecimen  # noqa: E402
 
 QUICK = dict(mesh=[2, 4], particles=100, steps=20, strain=2.5e-3, rtol=1e-2)
 PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3)
@@ -25,11 +24,7 @@ def main(argv=None):
         args.mesh, args.particles, args.steps, args.strain_per_step = (
             PAPER["mesh"], PAPER["particles"], PAPER["steps"], PAPER["strain"])
     run.validate(args)
-    spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
-                           strain_per_step=args.strain_per_step)
-    run.run(spec, args, "biaxial compression")
-    if not args.no_reference:
-        compare.against_reference(args, title="biaxial")
+    compare.run_biaxial_with_reference(args, "biaxial compression")
 
 
 if __name__ == "__main__":

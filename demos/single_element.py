@@ -10,7 +10,6 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from coupling import run, compare  # noqa: E402
-from coupling.specimen import BiaxialSpecimen  # noqa: E402
 
 
 def main(argv=None):
@@ -18,11 +17,7 @@ def main(argv=None):
                                 mesh=[1, 1], particles=400)
     args = ap.parse_args(argv)
     run.validate(args)
-    spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
-                           strain_per_step=args.strain_per_step)
-    run.run(spec, args, "single-element biaxial test")
-    if not args.no_reference:
-        compare.against_reference(args, title="single element")
+    compare.run_biaxial_with_reference(args, "single-element biaxial test")
 
 
 if __name__ == "__main__":

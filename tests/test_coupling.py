@@ -122,6 +122,27 @@ def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists()
 
 
+def test_bad_rve_files_exit_2_before_any_computation(tmp_path, small_rve):
+    good = open(small_rve, "rb").read()
+    cases = {"missing.xml.bz2": None, "truncated.xml.bz2": good[: len(good) // 2],
+             "notyade.xml.bz2": __import__("bz2").compress(b"<html>not a scene</html>" * 100)}
+    for name, data in cases.items():
+        path = tmp_path / name
+        if data is not None:
+            path.write_bytes(data)
+            path.with_suffix("").with_suffix(".json").write_text("{}")
+        p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), "--rve", str(path)],
+                           capture_output=True, text=True, env=ENV, timeout=120)
+        assert p.returncode == 2 and "--rve" in p.stderr and name in p.stderr, (name, p.stderr)
+        assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_folder_exits_2(tmp_path):
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", "/proc/femxdem/out"],
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and "--out" in p.stderr
+
+
 def test_existing_output_is_not_overwritten(tmp_path):
     out = tmp_path / "o"
     out.mkdir()

@@ -63,17 +63,12 @@ def parser():
 
 
 def check_rve_file(path, name="--rve"):
-    """Exit 2 unless ``path`` looks like a YADE .xml.bz2 scene (cheap check before YADE starts)."""
-    import bz2
-    if not os.path.isfile(path):
-        sys.exit(f"error: {name} {path}: no such file")
-    try:
-        with bz2.open(path, "rb") as f:
-            head = f.read(400)
-    except (OSError, EOFError) as e:
-        sys.exit(f"error: {name} {path}: not a readable .xml.bz2 file ({e})")
-    if b"<boost_serialization" not in head and b"yade" not in head.lower():
-        sys.exit(f"error: {name} {path}: not a YADE scene")
+    """Exit 2 unless ``path`` is a complete YADE .xml.bz2 scene (checked before YADE starts)."""
+    from .files import rve_file_problem
+    problem = rve_file_problem(path)
+    if problem:
+        print(f"error: {name} {path}: {problem}", file=sys.stderr)
+        sys.exit(2)
 
 
 def run_references(args):

@@ -31,3 +31,25 @@ def atomic_write_text(path, text):
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write(text)
+
+
+def rve_file_problem(path):
+    """Why ``path`` is not a usable YADE .xml.bz2 scene (missing, truncated, not YADE), or None.
+
+    Cheap (no YADE): the bz2 stream must decompress to its end and start like a YADE scene.
+    """
+    import bz2
+    if not os.path.isfile(path):
+        return "no such file"
+    if not str(path).endswith(".xml.bz2"):
+        return "not an .xml.bz2 file"
+    try:
+        with bz2.open(path, "rb") as f:
+            head = f.read(400)
+            while f.read(1 << 20):
+                pass
+    except (OSError, EOFError) as e:
+        return f"not a complete bz2 file ({e})"
+    if b"<boost_serialization" not in head or b"<scene" not in head:
+        return "not a YADE scene"
+    return None
