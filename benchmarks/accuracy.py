@@ -8,6 +8,7 @@ RVE whose lateral-stress servos differ only in gain (the reproducibility of the 
 Usage: scripts/py benchmarks/accuracy.py      Writes benchmarks/results/accuracy.csv and accuracy.png.
 """
 import csv
+import json
 import os
 import shutil
 import subprocess
@@ -31,7 +32,7 @@ def main():
         # a second reference with a different servo gain: how reproducible is the pure-DEM curve itself?
         code = ("import sys; sys.path.insert(0, %r)\nfrom yade_rve import reference\n"
                 "rows = reference.run_biaxial(%r, 1e5, 0.05, servo_gain=20)\nreference.write_csv(rows, %r)\n")
-        rve = [l for l in open(os.path.join(out, "config.json")) if '"rve"' in l][0].split('"')[3]
+        rve = json.load(open(os.path.join(out, "config.json")))["rve"]
         alt = os.path.join(work, "alt.csv")
         subprocess.run([py, "-c", code % (ROOT, rve, alt)], check=True, stdout=subprocess.DEVNULL)
         alt = read_csv(alt)

@@ -55,7 +55,12 @@ def main():
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--batch-steps", type=int, default=3, help="steps for the (slow) batch backend")
     ap.add_argument("--paper-steps", type=int, default=2)
+    ap.add_argument("--plot-only", action="store_true", help="redraw farm.png from farm.csv")
     args = ap.parse_args()
+    if args.plot_only:
+        rows = [{k: (float(v) if k != "case" else v) for k, v in r.items()}
+                for r in csv.DictReader(open(os.path.join(RESULTS, "farm.csv")))]
+        return plot(rows, os.path.join(RESULTS, "farm.png"))
     rows = []
     with tempfile.TemporaryDirectory() as work:
         for b in args.backends:
@@ -66,7 +71,12 @@ def main():
             rows.append(run_case("paper-persistent", ["--paper", "--steps", str(args.paper_steps), "--workers", "2"],
                                  work))
     os.makedirs(RESULTS, exist_ok=True)
-    with open(os.path.join(RESULTS, "farm.csv"), "w", newline="") as f:
+    path = os.path.join(RESULTS, "farm.csv")
+    if os.path.exists(path):  # keep the latest row of each case not run this time
+        done = {r["case"] for r in rows}
+        old = [dict(r) for r in csv.DictReader(open(path)) if r["case"] not in done]
+        rows = [{k: (float(v) if k != "case" else v) for k, v in r.items()} for r in old] + rows
+    with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -81,7 +91,7 @@ def plot(rows, path):
     parts = [("dem_only_bound", "DEM stepping / workers"), ("restore_seconds", "RVE restore / workers"),
              ("other_farm_seconds", "farm overhead (start-up, files, pipes)"), ("fem_seconds", "FEM assembly + solve")]
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    names = [f"{r['case']}\n({r['steps']} steps)" for r in rows]
+    names = [f"{r['case']}\n({int(r['steps'])} steps)" for r in rows]
     left = [0.0] * len(rows)
     for key, label in parts:
         vals = [r[key] / (r["workers"] if key == "restore_seconds" else 1) / r["steps"] for r in rows]
@@ -89,8 +99,7 @@ def plot(rows, path):
         left = [a + b for a, b in zip(left, vals)]
     for i, r in enumerate(rows):
         ax.plot(r["seconds_per_step"], i, "k|", ms=20)
-    ax.set_xscale("log")
-    ax.set_xlabel("seconds per load step (bar: split; tick: measured wall)")
+    ax.set_xlabel("seconds per load step (tick: measured wall; bars: split, incl. the set-up evaluation)")
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

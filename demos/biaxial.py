@@ -19,10 +19,11 @@ PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3)
 def main(argv=None):
     ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--paper", action="store_true", help="the original authors' scale (512 RVEs)")
+    argv = sys.argv[1:] if argv is None else argv
+    if "--paper" in argv:  # the paper's scale as defaults; options given explicitly still win
+        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"],
+                        strain_per_step=PAPER["strain"])
     args = ap.parse_args(argv)
-    if args.paper:
-        args.mesh, args.particles, args.steps, args.strain_per_step = (
-            PAPER["mesh"], PAPER["particles"], PAPER["steps"], PAPER["strain"])
     run.validate(args)
     compare.run_biaxial_with_reference(args, "biaxial compression")
 
