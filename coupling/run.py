@@ -58,7 +58,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                     help="checkpoint every K steps and at the last (0: none, except the first and last "
                          "steps' RVE states that the micro output needs)")
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
-    ap.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
+                    help="continue the run in DIR (default: --out) from its last complete checkpoint")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
     ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
     return ap
@@ -97,6 +98,8 @@ def validate(args):
         bad("--max-iter", f"must be at least 1, got {args.max_iter}")
     if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
         bad("--checkpoint-every/--keep-checkpoints", "must be >= 0 and >= 1")
+    if isinstance(args.resume, str):
+        args.out = args.resume
     out = os.path.abspath(args.out)
     if args.resume:
         from . import checkpoint

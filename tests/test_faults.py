@@ -83,7 +83,7 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache):
     os.killpg(p.pid, signal.SIGKILL)                    # the run and its YADE workers, mid step 3
     p.wait()
     assert ck.exists()
-    r = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(out), "--resume"], env=ENV,
+    r = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--resume", str(out)], env=ENV,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "resuming after step 2" in r.stdout
