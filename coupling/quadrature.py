@@ -10,7 +10,6 @@ import basix
 import numpy as np
 import ufl
 from dolfinx import fem
-from petsc4py import PETSc
 
 
 def strain_voigt(w):
@@ -76,12 +75,3 @@ def cell_function(V0, values, name):
     f.x.array[(dofs[:, None] * bs + np.arange(bs)).ravel()] = np.asarray(values, float).reshape(n_own, -1).ravel()
     f.x.scatter_forward()
     return f
-
-
-def assemble_sum(comm, value):
-    """Sum of a float over all ranks."""
-    from mpi4py import MPI
-    return comm.allreduce(float(value), op=MPI.SUM)
-
-
-__all__ = ["QuadratureMap", "strain_voigt", "cell_function", "assemble_sum", "PETSc"]

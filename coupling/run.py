@@ -125,10 +125,10 @@ def versions():
     import dolfinx
     v = dict(python=sys.version.split()[0], dolfinx=dolfinx.__version__, numpy=np.__version__,
              platform=platform.platform(), mpi_ranks=MPI.COMM_WORLD.size)
-    try:
-        v["yade"] = open("/usr/share/doc/yade/changelog.Debian.gz", "rb") and "2023.02a (Debian)"
-    except OSError:
-        v["yade"] = "unknown"
+    import subprocess
+    for pkg in ("yade", "python3-dolfinx", "paraview"):  # Debian package versions
+        p = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", pkg], capture_output=True, text=True)
+        v[pkg] = p.stdout.strip() if p.returncode == 0 else "not installed"
     return v
 
 

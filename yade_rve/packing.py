@@ -140,9 +140,3 @@ def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False):
         with open(tmp, "w") as f:
             json.dump(summary, f, indent=1)
     return summary
-
-
-def default_rve_path(cache_dir, particles, pressure, seed, loose):
-    """Canonical cache file name of a prepared RVE."""
-    kind = "loose" if loose else "dense"
-    return os.path.join(cache_dir, f"rve_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")

@@ -82,22 +82,20 @@ class RVE:
         self.strain_per_step = float(strain_per_step)
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
-        self._trial = None  # scene string of the last trial, or None when the scene is it
-        self._has_trial = False
+        self._has_trial = False  # the scene holds a trial that commit() may keep
 
     # -- the exchange -----------------------------------------------------
     def _activate(self):
         if self._scene is not None:
             O.switchToScene(self._scene)
 
-    def apply(self, dH, keep_trial=False, steps=None):
+    def apply(self, dH, steps=None):
         """Deform the converged state by dH; return (stress[3], tangent[3x3], step info dict).
 
         ``dH`` is the 2x2 displacement-gradient increment (full); the cell's
         deformation gradient changes exactly by I + dH (checked on ``O.cell.trsf``).
         ``steps`` overrides the number of DEM steps (default: from strain_per_step).
-        With ``keep_trial`` the trial scene is kept as a string so that several
-        RVEs can share one YADE process before their commits.
+        The trial stays in the scene (its own scene with ``own_scene``) until commit().
         """
         dH = np.asarray(dH, dtype=float).reshape(2, 2)
         if not np.all(np.isfinite(dH)):
@@ -133,7 +131,6 @@ class RVE:
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
         self._has_trial = True
-        self._trial = O.sceneToString() if keep_trial else None
         return stress, tangent, info
 
     def _relax(self):
@@ -150,16 +147,14 @@ class RVE:
         if not self._has_trial:
             raise RuntimeError("commit() without a trial: call apply() first")
         self._activate()
-        if self._trial is not None:
-            O.stringToScene(self._trial)
         micro = homogenise.micro_state()
-        self._converged = O.sceneToString() if self._trial is None else self._trial
-        self._trial, self._has_trial = None, False
+        self._converged = O.sceneToString()
+        self._has_trial = False
         return micro
 
     def revert(self):
         """Discard the trial; the next apply() starts from the converged state again."""
-        self._trial, self._has_trial = None, False
+        self._has_trial = False
 
     # -- state ------------------------------------------------------------
     @property
