@@ -83,6 +83,7 @@ class RVE:
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
         self._has_trial = False  # the scene holds a trial that commit() may keep
+        self._pristine = False   # own scene holds the converged state, unstepped: apply() needs no restore
 
     # -- the exchange -----------------------------------------------------
     def _activate(self):
@@ -102,7 +103,9 @@ class RVE:
             raise ValueError(f"non-finite deformation increment {dH.tolist()}")
         t0 = time.perf_counter()
         self._activate()
-        O.stringToScene(self._converged)
+        if not self._pristine:
+            O.stringToScene(self._converged)
+        self._pristine = False
         t1 = time.perf_counter()
         steps0 = O.iter
         f0 = np.array(O.cell.trsf)
@@ -150,11 +153,15 @@ class RVE:
         micro = homogenise.micro_state()
         self._converged = O.sceneToString()
         self._has_trial = False
+        # in its own scene, the committed trial is the converged state: the next apply() continues it in
+        # memory instead of restoring it (a restored copy differs from it at round-off, ~1e-14)
+        self._pristine = self._scene is not None
         return micro
 
     def revert(self):
         """Discard the trial; the next apply() starts from the converged state again."""
         self._has_trial = False
+        self._pristine = False
 
     # -- state ------------------------------------------------------------
     @property
@@ -166,7 +173,9 @@ class RVE:
         """Write the converged state to ``path`` (format from its suffix, e.g. .xml.bz2)."""
         from .files import atomic_path
         self._activate()
-        O.stringToScene(self._converged)
+        if not self._pristine:
+            O.stringToScene(self._converged)
+        self._pristine = self._scene is not None
         with atomic_path(path) as tmp:
             O.save(tmp)
 
@@ -174,6 +183,7 @@ class RVE:
         """Stress [sxx, syy, sxy] (Pa) of the converged state."""
         self._activate()
         O.stringToScene(self._converged)
+        self._pristine = self._scene is not None
         return homogenise.stress_and_tangent()[0]
 
     def perturbation_tangent(self, eps=1e-5):
