@@ -45,10 +45,9 @@ def _gp_key(gp):
     return (int(gp[0]), int(gp[1]))
 
 
-def _check_finite(gps, stress, tangent):
-    bad = ~(np.isfinite(stress).all(axis=1) & np.isfinite(tangent).reshape(len(gps), -1).all(axis=1))
-    if bad.any():
-        raise FarmError(f"RVE at Gauss point {tuple(gps[np.argmax(bad)])} returned non-finite stress or tangent")
+def _finite(stress, tangent):
+    """True when an RVE's stress and tangent are all finite (anything else is a fault, never used)."""
+    return bool(np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent)))
 
 
 class ElasticFarm:
@@ -240,7 +239,7 @@ class PersistentFarm:
     @staticmethod
     def _non_finite(result):
         for gp, (stress, tangent, _) in result.items():
-            if not (np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent))):
+            if not _finite(stress, tangent):
                 return gp
         return None
 
@@ -294,7 +293,6 @@ class PersistentFarm:
         stress = np.array([res[k][0] for k in self.keys]).reshape(-1, 3)
         tangent = np.array([res[k][1] for k in self.keys]).reshape(-1, 3, 3)
         info = {n: np.array([res[k][2][n] for k in self.keys]) for n in STEP_INFO_KEYS}
-        _check_finite(self.gps, stress, tangent)
         for k, s in zip(self.keys, info["dem_seconds"] + info["restore_seconds"]):
             self.cost[k] = s
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
@@ -464,7 +462,7 @@ class BatchFarm:
             except Exception as e:
                 why[k] = f"garbled result ({type(e).__name__})"
                 continue
-            if not (np.all(np.isfinite(d["stress"])) and np.all(np.isfinite(d["tangent"]))):
+            if not _finite(d["stress"], d["tangent"]):
                 why[k] = "non-finite stress or tangent"
                 continue
             got[k] = d

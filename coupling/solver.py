@@ -257,12 +257,13 @@ class MultiscaleSolver:
             stress, tangent, info = self._evaluate()
             self.q.set(stress, tangent)
             evals = 1
-            self._assemble_rhs()
-            res = self.b.norm() / self._force_scale()
-            self.log(f"    predictor: residual {res:.2e}", flush=True)
+        t0 = time.perf_counter()
+        self._assemble_rhs()  # from here on b always holds the residual of the current increment
+        self.timing["assemble_seconds"] += time.perf_counter() - t0
+        if evals:
+            self.log(f"    predictor: residual {self.b.norm() / self._force_scale():.2e}", flush=True)
         for it in range(evals + 1, opt.max_iter + 1):
             t0 = time.perf_counter()
-            self._assemble_rhs()
             self.A.zeroEntries()
             fem.petsc.assemble_matrix(self.A, self.J, bcs=self.bcs)
             self.A.assemble()
