@@ -36,7 +36,8 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     solver.farm.save_states(os.path.join(tmp, "states"))
     arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
                   tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
-                  frac_prev=np.array(solver.frac_prev))
+                  frac_prev=np.array(solver.frac_prev),
+                  drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev))
     if solver.du_prev is not None:
         arrays["du_prev"] = solver.du_prev
     arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})

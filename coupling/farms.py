@@ -163,8 +163,9 @@ class PersistentFarm:
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 log_dir=".", rebalance=True, timeout=10.0):
+                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5"):
         self.gps = np.asarray(gps)
+        self.tangent = tangent
         self.keys = [_gp_key(g) for g in self.gps]
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
         self.rebalance_enabled = rebalance
@@ -191,7 +192,7 @@ class PersistentFarm:
     def _load_request(self, w, keys=None):
         keys = [k for k in self.keys if self.owner[k] == w] if keys is None else keys
         return {"cmd": "load", "rves": {k: self.base[k] for k in keys}, "strain_per_step": self.strain_per_step,
-                "relax_tol": self.relax_tol}
+                "relax_tol": self.relax_tol, "tangent": self.tangent}
 
     def _deadline(self, w, kind):
         """Time allowed for worker w's answer: a base plus 5 x its RVEs' last measured cost."""
@@ -337,7 +338,7 @@ class PersistentFarm:
         for k, s in exported.items():
             loads[new_owner[k]][k] = s
         self._all({w: {"cmd": "load", "rves": r, "strain_per_step": self.strain_per_step,
-                       "relax_tol": self.relax_tol} for w, r in loads.items() if r}, "migrate")
+                       "relax_tol": self.relax_tol, "tangent": self.tangent} for w, r in loads.items() if r}, "migrate")
         self.owner = new_owner
         self.timing["migrate_seconds"] += time.perf_counter() - t0
 
@@ -488,11 +489,15 @@ class BatchFarm:
         pass
 
 
-def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir):
-    """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps``."""
+def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5"):
+    """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps``.
+
+    ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend."""
+    if tangent != "eq5" and backend != "persistent":
+        raise ValueError(f"tangent {tangent!r} needs the persistent backend, not {backend!r}")
     if backend == "persistent":
         return PersistentFarm(gps, rve_states, workers, strain_per_step, relax_tol,
-                              log_dir=os.path.join(work_dir, "logs"))
+                              log_dir=os.path.join(work_dir, "logs"), tangent=tangent)
     if backend == "batch":
         return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir)
     if backend == "elastic":

@@ -52,6 +52,11 @@ class QuadratureMap:
         self._field.x.array[:] = w.x.array
         return self._grad.eval(self.cells).reshape(-1, 2, 2)
 
+    def coordinates(self):
+        """Current coordinates (m) of the owned Gauss points, (n, 2)."""
+        x = fem.Expression(ufl.SpatialCoordinate(self.mesh), self.points)
+        return x.eval(self.cells).reshape(-1, 2)
+
     def set(self, stress, tangent):
         """Store (n, 3) stress and (n, 3, 3) tangent in the quadrature functions (ghosts updated)."""
         self.stress.x.array[: self.n * 3] = np.asarray(stress).ravel()

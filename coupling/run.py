@@ -28,11 +28,6 @@ from .farms import BACKENDS, FarmError, make_farm
 from yade_rve.files import atomic_write_text
 from .solver import MultiscaleSolver, NewtonOptions, NonConvergence
 
-RESPONSE_COLUMNS = ("step", "axial_strain", "lateral_strain", "volumetric_strain", "sxx", "syy", "p", "q",
-                    "iterations", "residual", "correction", "cuts", "wall_seconds",
-                    "void_ratio", "coordination", "rotation", "sliding")
-
-
 def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     """Options shared by the demos; defaults are each demo's quick run."""
     ap.add_argument("--out", default="out", help="output folder")
@@ -47,6 +42,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--strain-per-step", type=float, default=strain, help="axial strain per load step")
     ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
     ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
+    ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
+                    help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
     ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
@@ -84,6 +81,8 @@ def validate(args):
         bad("--relax", f"must be positive, got {args.relax}")
     if args.backend not in BACKENDS:
         bad("--backend", f"unknown backend {args.backend!r}; choose one of {', '.join(BACKENDS)}")
+    if args.tangent != "eq5" and args.backend != "persistent":
+        bad("--tangent", f"{args.tangent} needs --backend persistent, not {args.backend}")
     if args.workers is not None and args.workers < 1:
         bad("--workers", f"must be at least 1, got {args.workers}")
     if args.rve is not None:
@@ -186,7 +185,8 @@ def run(specimen, args, title):
 
     def farm_factory(gps):
         states = checkpoint.state_files(resume[1], gps) if resume else rve
-        return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work)
+        return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
+                         tangent=args.tangent)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor)
     log(f"{title}: {args.mesh[0]} x {args.mesh[1]} elements, {args.particles}-disc RVEs, backend "
@@ -194,7 +194,8 @@ def run(specimen, args, title):
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
     t_start = time.perf_counter()
     solver = MultiscaleSolver(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
-                              specimen.loads(), options=opts, log=log)
+                              specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
+                              options=opts, log=log, platens=specimen.platens())
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))  # on the initial mesh, before any restore
     if resume:
@@ -204,11 +205,14 @@ def run(specimen, args, title):
         solver.u.x.array[:] = data["u"]
         solver.msh.geometry.x[:] = data["x"]
         solver.stress_conv, solver.tangent_conv = data["stress"], data["tangent"]
-        solver.q.set(solver.stress_conv, solver.tangent_conv)
+        solver.set_material(solver.stress_conv, solver.tangent_conv)
         solver.micro = {n: data[f"micro_{n}"] for n in MICRO_KEYS}
         solver.du_prev, solver.frac_prev = data.get("du_prev"), float(data["frac_prev"])
+        drive = data.get("drive_prev")
+        solver.drive_prev = drive if drive is not None and drive.size else None
         solver.step_count = first = saved["step"]
         acc_dev, rows = data["acc_dev"], saved["rows"]
+        specimen.restore(rows)
     else:
         first, history = 0, []
         acc_dev = np.zeros(solver.q.n)
@@ -216,6 +220,7 @@ def run(specimen, args, title):
         rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
                      wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation",
                                                                     "sliding")})]
+        specimen.accepted(solver, rows[0])
         micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
@@ -224,10 +229,13 @@ def run(specimen, args, title):
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
     try:
-        for k in range(first + 1, args.steps + 1):
+        k = first
+        while not specimen.finished(k, args.steps):
+            k += 1
             t0 = time.perf_counter()
-            log(f"  load step {k}/{args.steps}")
-            rep = solver.step()
+            log(f"  load step {k}" + (f"/{args.steps}" if specimen.fixed_steps else ""))
+            fraction, check = specimen.control(solver)
+            rep = solver.step(fraction, check)
             acc_dev = acc_dev + deviatoric_increment(solver.q.gradient(solver.du))
             micro = solver.micro
             resp = specimen.response(solver)
@@ -235,20 +243,23 @@ def run(specimen, args, title):
                        correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation", "sliding"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
+            specimen.accepted(solver, row)
             rows.append(row)
+            last = specimen.finished(k, args.steps)
             history.append((float(k), solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro)))
             fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
             every = args.checkpoint_every
-            if (every and (k % every == 0 or k == args.steps)) or (k in (1, args.steps) and args.micro):
+            if (every and (k % every == 0 or last)) or ((k == 1 or last) and args.micro):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
                 checkpoint_seconds += time.perf_counter() - tc
             elapsed = time.perf_counter() - t_start
+            done = specimen.progress(k, args.steps)
+            left = elapsed / max(done - specimen.progress(first, args.steps), 1e-9) * (1 - done)
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
-                f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; axial strain {resp['axial_strain']:.4f}, "
-                f"q/p {resp['q'] / resp['p']:.3f}; about {elapsed / (k - first) * (args.steps - k):.0f} s left",
+                f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; {specimen.summary(row)}; about {left:.0f} s left",
                 flush=True)
     except (NonConvergence, FarmError) as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
@@ -266,25 +277,26 @@ def run(specimen, args, title):
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic" and args.micro:
-        micro_output(solver, out, acc_dev, args.steps)
+        micro_output(solver, specimen, out, acc_dev, k)
     solver.close()
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
 
 
-def micro_output(solver, out, acc_dev, last_step):
-    """Force-chain VTK and rose diagrams (Fig. 6) of the least and most sheared and the most dilated
-    Gauss points, at the first and last step, into ``out/micro/`` (made by the YADE side)."""
+def micro_output(solver, specimen, out, acc_dev, last_step):
+    """Force-chain VTK and rose diagrams of the specimen's chosen Gauss points (``micro_points``;
+    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/``
+    (made by the YADE side)."""
     from . import checkpoint
     from .rve_files import yade_rve
     from yade_rve.exchange import state_file_name
     comm = solver.comm
-    rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"]]), root=0)
+    rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"],
+                                        solver.q.coordinates()]), root=0)
     if comm.rank != 0:
         return
     rows = np.vstack(rows)
-    picks = {"least_sheared": np.argmin(rows[:, 2]), "most_sheared": np.argmax(rows[:, 2]),
-             "most_dilated": np.argmax(rows[:, 3])}
+    picks = specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3])
     lines = ["role,cell,point,deviatoric_strain,void_ratio"]
     for role, i in picks.items():
         gp = (int(rows[i, 0]), int(rows[i, 1]))
@@ -315,7 +327,7 @@ def write_response(path, rows):
     """Rewrite response.csv atomically with all rows so far."""
     import io
     buf = io.StringIO()
-    cols = list(RESPONSE_COLUMNS)
+    cols = list(dict.fromkeys(k for r in rows for k in r))
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
     w.writeheader()
     for r in rows:

@@ -29,10 +29,26 @@ class NonConvergence(RuntimeError):
 
 @dataclass
 class Dirichlet:
-    """Displacement component ``component`` on boundary ``where`` moves by ``per_step`` (m) each full step."""
+    """Displacement component ``component`` on boundary ``where`` moves by ``per_step`` (m) each full step,
+    times ``profile(x)`` (a function of the (3, n) coordinates, default 1) if given.  ``per_step`` may be
+    changed between steps (e.g. reversed)."""
     where: str
     component: int
     per_step: float = 0.0
+    profile: object = None
+
+
+@dataclass
+class Platen:
+    """A rigid platen: displacement component ``component`` stays uniform along boundary ``where``.
+
+    Imposed by a penalty on its derivative along the boundary, ``stiffness`` (N/m) times the
+    boundary's length in Pa: default 1e4 x the initial mean tangent modulus.  The penalty forces sum to
+    zero, so the boundary's resultant force is unchanged; a load on it is shared as a rigid platen would.
+    """
+    where: str
+    component: int
+    stiffness: float = None
 
 
 @dataclass
@@ -59,6 +75,7 @@ class NewtonOptions:
     max_cuts: int = 4
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
     predictor: bool = True  # start each step from the previous step's increment (one extra RVE evaluation)
+    tangent_floor: float = 1e-3  # Jacobian regularisation, x the initial mean modulus (see set_material)
     verbose: bool = True
 
 
@@ -81,7 +98,7 @@ class MultiscaleSolver:
     """
 
     def __init__(self, msh, boundaries, farm_factory, bcs, loads=(), element=("CG", 1), qdegree=2,
-                 options=None, log=print):
+                 options=None, log=print, platens=()):
         self.msh, self.comm = msh, msh.comm
         self.options = options or NewtonOptions()
         self.log = log if self.comm.rank == 0 else (lambda *a, **k: None)
@@ -107,7 +124,7 @@ class MultiscaleSolver:
             self.bcs.append(fem.dirichletbc(g, dofs, sub))
         # forms: residual = internal - external; Jacobian from the quadrature tangent
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
-        facet_tags = self._facet_tags([ld.where for ld in loads])
+        facet_tags = self._facet_tags([ld.where for ld in loads] + [pl.where for pl in platens])
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
         n = ufl.FacetNormal(msh)
         ext = 0
@@ -116,10 +133,35 @@ class MultiscaleSolver:
             t = -ld.value * n if isinstance(ld, Pressure) else ufl.as_vector(ld.value)
             ext += ufl.inner(t, v) * ds(tag)
         dx = self.q.dx
+        # initial stress and tangent: the converged RVEs under a zero increment
+        stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
+        self.farm.revert()
+        diag = np.mean(tangent[:, [0, 1], [0, 1]]) if len(tangent) else 0.0
+        self.modulus = self.comm.allreduce(float(diag) * len(tangent), op=MPI.SUM) / max(
+            self.comm.allreduce(len(tangent), op=MPI.SUM), 1)  # Pa, mean of D11 and D22
+        # rigid platens: penalty on the derivative of the increment along the boundary (Platen)
+        tangent_dir = ufl.as_vector([n[1], -n[0]])
+        penalty = 0
+        for pl in platens:
+            tag = self._tag_of[pl.where]
+            k = pl.stiffness if pl.stiffness is not None else 1e4 * self.modulus
+            length = self.comm.allreduce(fem.assemble_scalar(fem.form(
+                fem.Constant(msh, PETSc.ScalarType(1.0)) * ds(tag))), op=MPI.SUM)
+            k_form = fem.Constant(msh, PETSc.ScalarType(k * length))
+            penalty += k_form * ufl.dot(ufl.grad(self.du[pl.component]), tangent_dir) * \
+                ufl.dot(ufl.grad(v[pl.component]), tangent_dir) * ds(tag)
+        stiff = ufl.inner(ufl.dot(self.q.tangent, strain_voigt(w)), strain_voigt(v)) * dx
+        if platens:
+            stiff += ufl.derivative(penalty, self.du, w)
         self.f_int = fem.form(ufl.inner(self.q.stress, strain_voigt(v)) * dx)
-        self.F = fem.form(ufl.inner(self.q.stress, strain_voigt(v)) * dx - ext) if loads else self.f_int
+        residual = ufl.inner(self.q.stress, strain_voigt(v)) * dx
+        if platens:
+            residual += penalty
+        if loads:
+            residual -= ext
+        self.F = fem.form(residual) if (loads or platens) else self.f_int
         self.f_ext = fem.form(ext) if loads else None
-        self.J = fem.form(ufl.inner(ufl.dot(self.q.tangent, strain_voigt(w)), strain_voigt(v)) * dx)
+        self.J = fem.form(stiff)
         self.A = fem.petsc.create_matrix(self.J)
         self.b = fem.petsc.create_vector(self.F)
         self.ksp = PETSc.KSP().create(self.comm)
@@ -130,11 +172,9 @@ class MultiscaleSolver:
         self._geometry_dofs = self._geometry_to_dofs()
         self.step_count = 0
         self.du_prev, self.frac_prev = None, 1.0  # last converged increment, for the predictor
+        self.drive_prev = None                    # and its prescribed increments
         self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0)
-        # initial stress and tangent: the converged RVEs under a zero increment
-        stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
-        self.farm.revert()
-        self.q.set(stress, tangent)
+        self.set_material(stress, tangent)
         self.stress_conv, self.tangent_conv = stress, tangent
         self.micro = None
 
@@ -236,26 +276,54 @@ class MultiscaleSolver:
             s = max(s, e.norm())
         return max(s, 1e-30)
 
+    def set_material(self, stress, tangent):
+        """Store the RVEs' stress and tangent for the residual and the Jacobian.
+
+        Where a Gauss point's tangent has lost its stiffness (liquefaction, contact loss: the smallest
+        eigenvalue of its symmetric part below ``tangent_floor`` x the initial mean modulus), the
+        Jacobian gets the shortfall added on the diagonal, so that it stays invertible; healthy
+        tangents are used as they are.  The residual, hence the converged solution, is unchanged.
+        """
+        floor = self.options.tangent_floor * getattr(self, "modulus", 0.0)
+        if floor > 0 and len(tangent):
+            lowest = np.linalg.eigvalsh(0.5 * (tangent + np.swapaxes(tangent, 1, 2)))[:, 0]
+            lift = np.maximum(floor - lowest, 0.0)
+            if np.any(lift > 0):
+                tangent = tangent + lift[:, None, None] * np.eye(3)
+        self.q.set(stress, tangent)
+
     def set_dirichlet(self, fraction):
-        """Set every Dirichlet increment to ``fraction`` of its per-step value."""
+        """Set every Dirichlet increment to ``fraction`` of its per-step value (times its profile)."""
         for bc, g in zip(self.bc_specs, self.bc_values):
             value = bc.per_step * fraction
-            g.interpolate(lambda x: np.full(x.shape[1], value))
+            if bc.profile is None:
+                g.interpolate(lambda x: np.full(x.shape[1], value))
+            else:
+                g.interpolate(lambda x: value * np.asarray(bc.profile(x), dtype=float))
+
+    def _drive(self, fraction):
+        """The Dirichlet increments of a (sub)step, as a vector (for scaling the predictor)."""
+        return np.array([bc.per_step * fraction for bc in self.bc_specs])
 
     def _newton(self, fraction):
         """Try one (sub)step of ``fraction`` of a full step; return (converged, iterations, history)."""
         opt = self.options
         self.set_dirichlet(fraction)
         self.du.x.array[:] = 0.0
-        self.q.set(self.stress_conv, self.tangent_conv)
+        self.set_material(self.stress_conv, self.tangent_conv)
         history = []
         prev, omega = None, 1.0
         evals = 0
-        if opt.predictor and self.du_prev is not None:
-            # the previous step's increment, scaled: in a steady loading path it is close to this one
-            self.du.x.array[:] = self.du_prev * (fraction / self.frac_prev)
+        drive, prev_drive = self._drive(fraction), self._drive(self.frac_prev)
+        if self.drive_prev is not None:
+            prev_drive = self.drive_prev
+        scale = float(drive @ prev_drive / (prev_drive @ prev_drive)) if prev_drive @ prev_drive > 0 else 0.0
+        if opt.predictor and self.du_prev is not None and scale != 0.0:
+            # the previous step's increment, scaled by the ratio of the prescribed increments (negative
+            # after a reversal): in a steady loading path it is close to this one
+            self.du.x.array[:] = self.du_prev * scale
             stress, tangent, info = self._evaluate()
-            self.q.set(stress, tangent)
+            self.set_material(stress, tangent)
             evals = 1
         t0 = time.perf_counter()
         self._assemble_rhs()  # from here on b always holds the residual of the current increment
@@ -277,7 +345,7 @@ class MultiscaleSolver:
             self._last_correction = self._norm(self.ddu.x.array)
             self.du.x.array[:] += omega * self.ddu.x.array
             stress, tangent, info = self._evaluate()
-            self.q.set(stress, tangent)
+            self.set_material(stress, tangent)
             t0 = time.perf_counter()
             self._assemble_rhs()
             res = self.b.norm() / self._force_scale()
@@ -294,6 +362,7 @@ class MultiscaleSolver:
             if res < opt.rtol and (corr < opt.utol or res < 1e-10):
                 self._last = (stress, tangent)
                 self.du_prev, self.frac_prev = self.du.x.array.copy(), fraction
+                self.drive_prev = drive
                 return True, it, history
         return False, it, history
 
@@ -330,14 +399,20 @@ class MultiscaleSolver:
         omega = 1.0 if dd == 0 else float(np.clip(-omega * prev.dot(diff) / dd, 0.2, 5.0))
         return omega, raw
 
-    def step(self):
-        """Advance one full load step (with cuts if needed); return a StepReport."""
+    def step(self, fraction=1.0, check=None):
+        """Advance one load step of ``fraction`` x the prescribed increments (cut if needed).
+
+        ``check(solver, reached)``, if given, sees each converged (sub)step before it is accepted, with
+        ``reached`` the fraction of the load step it ends at; it returns None to accept, or a smaller
+        fraction at which the load step should end instead (e.g. a turning point), which is then
+        solved again from the last accepted state.  Returns a StepReport.
+        """
         t0 = time.perf_counter()
-        done, cuts, iters, last = 0.0, 0, 0, None
-        frac = 1.0
+        done, cuts, iters, last, redo = 0.0, 0, 0, None, 0
+        target = frac = float(fraction)
         history = []
-        while done < 1.0 - 1e-12:
-            frac = min(frac, 1.0 - done)
+        while done < target - 1e-12 * max(target, 1.0):
+            frac = min(frac, target - done)
             ok, it, hist = self._newton(frac)
             iters += it
             history += hist
@@ -352,11 +427,19 @@ class MultiscaleSolver:
                 frac /= 2
                 self.log(f"  step {self.step_count + 1}: no convergence in {it} iterations; cutting to {frac:.4g}")
                 continue
+            if check is not None and redo < 8:
+                new = check(self, done + frac)
+                if new is not None and new < done + frac - 1e-9:
+                    self.farm.revert()
+                    redo += 1
+                    target, frac = max(new, done + 1e-3 * fraction), max(new - done, 1e-3 * fraction)
+                    self.log(f"  step {self.step_count + 1}: ending this step at {target:.4g} of it instead")
+                    continue
             self._accept()
             done += frac
             last = hist[-1]
         self.step_count += 1
-        return StepReport(iters, last[0], last[1], frac, time.perf_counter() - t0, cuts, history)
+        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts, history)
 
     def _accept(self):
         """Commit the RVEs, accumulate the displacement, move the mesh (updated Lagrangian)."""

@@ -1,4 +1,9 @@
-"""The biaxial specimen shared by the single-element check and the biaxial demo (paper Figs. 3 and 4).
+"""Specimens: what a demo's boundary-value problem is, for :func:`coupling.run.run`.
+
+:class:`Specimen` is the interface (mesh, boundaries, conditions, global
+response, load control per step, when to stop, which Gauss points get micro
+output); :class:`BiaxialSpecimen` is the one shared by the single-element
+check and the biaxial demo (paper Figs. 3 and 4).
 
 A W x H rectangle (default 50 x 100 mm) of NX x NY quadrilaterals; smooth
 rigid platens: the bottom's vertical displacement is fixed and the top's
@@ -17,8 +22,44 @@ from dolfinx import mesh as dmesh
 from .solver import Dirichlet, Pressure
 
 
+class Specimen:
+    """Defaults of the specimen interface: a fixed number of equal load steps, Q1 elements."""
+    element = ("CG", 1)
+    qdegree = 2
+    fixed_steps = True  # the run has --steps load steps (else: until finished() says so)
+
+    def platens(self):
+        return []
+
+    def control(self, solver):
+        """(fraction of the prescribed increments for the next load step, check callable or None)."""
+        return 1.0, None
+
+    def accepted(self, solver, row):
+        """Called with each converged step's response row (may add control columns to it)."""
+
+    def restore(self, rows):
+        """Rebuild the control state from the response rows of a resumed run."""
+
+    def finished(self, k, steps):
+        return k >= steps
+
+    def progress(self, k, steps):
+        return k / steps
+
+    def summary(self, row):
+        """One line of progress from a response row."""
+        return f"axial strain {row['axial_strain']:.4f}, q/p {row['q'] / row['p']:.3f}"
+
+    def micro_points(self, xy, deviatoric, void_ratio):
+        """{role: row index} of the Gauss points for micro output (Fig. 6: least and most sheared, most
+        dilated), from their coordinates (n, 2), accumulated deviatoric strain and void ratio."""
+        return {"least_sheared": int(np.argmin(deviatoric)), "most_sheared": int(np.argmax(deviatoric)),
+                "most_dilated": int(np.argmax(void_ratio))}
+
+
 @dataclass
-class BiaxialSpecimen:
+class BiaxialSpecimen(Specimen):
     width: float = 0.05
     height: float = 0.10
     nx: int = 1

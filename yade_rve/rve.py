@@ -17,6 +17,9 @@ from . import homogenise
 from .exchange import STEP_INFO_KEYS
 
 
+TANGENTS = ("eq5", "perturbation")
+
+
 def matrix_root(m, n, terms=40):
     """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series."""
     a = m - np.eye(3)
@@ -52,6 +55,27 @@ def _add_spin(w):
             b.state.angVel = b.state.angVel + Vector3(0, 0, w)
 
 
+def _deform(dH, ns):
+    """Deform the current scene by the gradient increment dH (2x2) in ns DEM steps; return the error.
+
+    (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf.
+    """
+    f0 = np.array(O.cell.trsf)
+    inc = np.eye(3)
+    inc[:2, :2] += dH
+    lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
+    spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
+    O.cell.velGrad = _m3(lgrad)
+    O.step()                 # this step still runs at the old (zero) rate: YADE's one-step lag
+    _add_spin(spin)          # discs turn with the cell's rigid rotation: objectivity
+    _steps(ns - 1)
+    O.cell.velGrad = Matrix3.Zero
+    O.step()                 # ... the ns-th step of lgrad; the next step runs at zero rate
+    _add_spin(-spin)
+    applied = np.array(O.cell.trsf) @ np.linalg.inv(f0) - np.eye(3)
+    return float(np.max(np.abs(applied - (inc - np.eye(3)))))
+
+
 def _m3(a):
     return Matrix3(*[float(x) for x in np.asarray(a).ravel()])
 
@@ -64,10 +88,13 @@ class RVE:
     increment per DEM step (default 1e-5, the original authors' rate);
     ``relax_tol``, if set, relaxes the cell at fixed shape after the increment until
     YADE's unbalanced force ratio is below it (at most ``relax_max_steps``).
+    ``tangent``: "eq5" (the homogenised contact stiffness, Eq. 5; free) or
+    "perturbation" (finite differences at the trial state with strain
+    ``perturbation``; four more DEM runs per evaluation).
     """
 
     def __init__(self, state, strain_per_step=1e-5, relax_tol=None, relax_max_steps=20000,
-                 own_scene=False):
+                 own_scene=False, tangent="eq5", perturbation=1e-4):
         self._scene = None
         if own_scene:  # a scene of its own in this process, so trials of several RVEs coexist
             self._scene = O.addScene()
@@ -82,6 +109,9 @@ class RVE:
         self.strain_per_step = float(strain_per_step)
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
+        if tangent not in TANGENTS:
+            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
+        self.tangent, self.perturbation = tangent, float(perturbation)
         self._has_trial = False  # the scene holds a trial that commit() may keep
         self._pristine = False   # own scene holds the converged state, unstepped: apply() needs no restore
 
@@ -108,26 +138,14 @@ class RVE:
         self._pristine = False
         t1 = time.perf_counter()
         steps0 = O.iter
-        f0 = np.array(O.cell.trsf)
-        inc = np.eye(3)
-        inc[:2, :2] += dH
         ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
-        # (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf
-        lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
-        spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
-        O.cell.velGrad = _m3(lgrad)
-        O.step()                 # this step still runs at the old (zero) rate: YADE's one-step lag
-        _add_spin(spin)          # discs turn with the cell's rigid rotation: objectivity
-        _steps(ns - 1)
-        O.cell.velGrad = Matrix3.Zero
-        O.step()                 # ... the ns-th step of lgrad; the next step runs at zero rate
-        _add_spin(-spin)
-        applied = np.array(O.cell.trsf) @ np.linalg.inv(f0) - np.eye(3)
-        err = float(np.max(np.abs(applied - (inc - np.eye(3)))))
+        err = _deform(dH, ns)
         relax_steps = 0
         if self.relax_tol is not None:
             relax_steps = self._relax()
         stress, tangent = homogenise.stress_and_tangent()
+        if self.tangent == "perturbation":
+            tangent = self._trial_tangent()
         info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t1,
                     restore_seconds=t1 - t0,
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
@@ -135,6 +153,25 @@ class RVE:
         assert set(info) == set(STEP_INFO_KEYS)
         self._has_trial = True
         return stress, tangent, info
+
+    def _trial_tangent(self):
+        """Forward-difference tangent (3x3) at the trial state; the trial is kept.
+
+        Columns [exx, eyy, gamma = 2 exy]: each applies ``perturbation`` strain over
+        as many DEM steps as the rate allows, against the same number of steps at
+        zero deformation (so that the trial's own drift cancels).
+        """
+        trial = O.sceneToString()
+        eps = self.perturbation
+        ns = dem_steps_for(np.array([[eps]]), self.strain_per_step)
+        out = []
+        for dh in (np.zeros((2, 2)), np.array([[eps, 0], [0, 0]]), np.array([[0, 0], [0, eps]]),
+                   np.array([[0, eps / 2], [eps / 2, 0]])):
+            O.stringToScene(trial)
+            _deform(dh, ns)
+            out.append(homogenise.stress_and_tangent()[0])
+        O.stringToScene(trial)
+        return np.column_stack([(s - out[0]) / eps for s in out[1:]])
 
     def _relax(self):
         n = 0

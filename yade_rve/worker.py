@@ -6,7 +6,8 @@ stdout, which is moved to a private descriptor so that YADE's own printing
 goes to stderr (the worker's log).  Each RVE has a YADE scene of its own, so
 trials of all its RVEs stay in memory until commit.  Requests (dicts):
 
-* ``{"cmd": "load", "rves": {gp: path_or_scene_string}, "strain_per_step": x, "relax_tol": y}``
+* ``{"cmd": "load", "rves": {gp: path_or_scene_string}, "strain_per_step": x, "relax_tol": y,
+  "tangent": "eq5" | "perturbation"}``
 * ``{"cmd": "evaluate", "dH": {gp: 2x2}}`` -> ``{gp: (stress, tangent, info)}``
 * ``{"cmd": "commit"}`` -> ``{gp: micro}``; ``{"cmd": "revert"}``
 * ``{"cmd": "save", "paths": {gp: path}}`` writes converged states
@@ -40,7 +41,8 @@ def serve():
             if cmd == "load":
                 for gp, state in req["rves"].items():
                     rves[gp] = RVE(state, strain_per_step=req["strain_per_step"],
-                                   relax_tol=req.get("relax_tol"), own_scene=True)
+                                   relax_tol=req.get("relax_tol"), own_scene=True,
+                                   tangent=req.get("tangent", "eq5"))
                 result = sorted(rves)
             elif cmd == "evaluate":
                 result = {}

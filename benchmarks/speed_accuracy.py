@@ -1,0 +1,191 @@
+"""Speed against accuracy: one knob at a time, error against wall time, the Pareto front.
+
+Single-element biaxial test (demos/single_element.py: one Q1 element, 4 RVEs, 100 kPa) to 3 % axial
+strain; error = relative RMS deviation of q/p (and largest volumetric-strain difference) from the
+pure-DEM biaxial test of the same RVE at the finest DEM rate (3e-6 strain per DEM step).  Knobs, each
+varied alone from the defaults (400 discs, DEM strain 1e-5 per step, no relaxation, Newton rtol 1e-3,
+load step 1e-3, Eq. 5 tangent, persistent backend):
+
+* DEM strain per DEM step 1e-4, 3e-5, 1e-5, 3e-6; relaxation to unbalanced force 1e-2, 1e-3;
+* Newton tolerance 1e-1 ... 1e-4; load step 2e-3 ... 2.5e-4;
+* tangent: Eq. 5 against the perturbation (finite-difference) tangent;
+* RVE size 100, 200, 400, 800 discs: error = mean over 3 seeds of the RVE's pure-DEM q/p against the
+  mean curve of the 800-disc seeds (representativeness); time = the multiscale run with that size;
+* backend: yade-batch against persistent.
+
+Plus the quick biaxial demo's mesh (2 x 4, 100-disc RVEs) to 5 %: load step and Newton tolerance against
+its finest run (load step 1.25e-3, rtol 1e-3).
+
+Usage: scripts/py benchmarks/speed_accuracy.py [--skip-batch] [--skip-biaxial] [--plot-only]
+Writes benchmarks/results/speed_accuracy.csv and speed_accuracy.png.
+"""
+import argparse
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import pareto, read_rows, run_demo, write_rows, yade_reference  # noqa: E402
+
+STRAIN = 0.03          # single-element runs go to 3 % axial strain (through the peak)
+BIAXIAL_STRAIN = 0.05  # quick biaxial mesh runs to 5 %
+DEFAULT = {"dem_rate": 1e-5, "relax": "none", "rtol": 1e-3, "step": 1e-3, "tangent": "eq5",
+           "particles": 400, "backend": "persistent"}
+KNOBS = {  # knob -> values (the default included)
+    "dem_rate": [1e-4, 3e-5, 1e-5, 3e-6],
+    "relax": ["none", 1e-2, 1e-3],
+    "rtol": [1e-1, 1e-2, 1e-3, 1e-4],
+    "step": [2e-3, 1e-3, 5e-4, 2.5e-4],
+    "tangent": ["eq5", "perturbation"],
+    "particles": [100, 200, 400, 800],
+    "backend": ["persistent", "batch"],
+}
+BIAXIAL_DEFAULT = {"step": 2.5e-3, "rtol": 1e-2}
+BIAXIAL_KNOBS = {"step": [5e-3, 2.5e-3, 1.25e-3], "rtol": [1e-1, 1e-2, 1e-3]}
+
+
+def single_element_options(s):
+    steps = int(round(STRAIN / s["step"]))
+    opts = ["--mesh", 1, 1, "--particles", s["particles"], "--steps", steps, "--strain-per-step", s["step"],
+            "--dem-strain-rate", s["dem_rate"], "--rtol", s["rtol"], "--tangent", s["tangent"],
+            "--backend", s["backend"], "--workers", 2]
+    return opts + (["--relax", s["relax"]] if s["relax"] != "none" else [])
+
+
+def measure(name, knob, value, demo, opts, ref, work, is_default):
+    from coupling.compare import deviations
+    code, ms, t, _ = run_demo(demo, os.path.join(work, name), opts)
+    rms, dev = deviations(ms, ref)
+    solve = t["wall_seconds"] - t["setup_seconds"]
+    row = dict(study=demo, knob=knob, value=value, default=int(is_default), qp_rms=rms, ev_max=dev,
+               wall_seconds=solve, steps=t["steps"], seconds_per_step=solve / t["steps"],
+               evaluations=t["iterations"], evaluations_per_step=t["iterations"] / t["steps"],
+               seconds_per_evaluation=solve / t["iterations"], gauss_points=t["gauss_points"])
+    print("  " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
+          flush=True)
+    return row
+
+
+def size_errors(work):
+    """Per disc count: mean over 3 seeds of the relative q/p RMS against the 800-disc seeds' mean curve."""
+    from coupling.rve_files import prepared_rve
+    grid = np.linspace(0, STRAIN, 61)[1:]
+    curves = {}
+    for n in KNOBS["particles"]:
+        for seed in (1, 2, 3):
+            ref = yade_reference(prepared_rve(n, 1e5, seed), os.path.join(work, f"size_{n}_{seed}"),
+                                 "--test", "biaxial", "--axial-strain", STRAIN, "--strain-per-step", 1e-5)
+            ea = -ref["axial_strain"]
+            curves[n, seed] = np.interp(grid, ea, ref["q"] / ref["p"])
+    mean = np.mean([curves[max(KNOBS["particles"]), s] for s in (1, 2, 3)], axis=0)
+    errors = {}
+    for n in KNOBS["particles"]:
+        errs = [np.sqrt(np.mean((curves[n, s] - mean) ** 2)) / np.sqrt(np.mean(mean ** 2)) for s in (1, 2, 3)]
+        errors[n] = float(np.mean(errs))
+        print(f"  {n} discs: q/p spread against the 800-disc mean {100 * errors[n]:.2f} %", flush=True)
+    return errors
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--skip-batch", action="store_true")
+    ap.add_argument("--skip-biaxial", action="store_true")
+    ap.add_argument("--plot-only", action="store_true")
+    args = ap.parse_args()
+    if args.plot_only:
+        return report(read_rows("speed_accuracy.csv"))
+    from coupling.rve_files import prepared_rve
+    rows = []
+    with tempfile.TemporaryDirectory() as work:
+        rve = prepared_rve(400, 1e5, 1)
+        ref = yade_reference(rve, os.path.join(work, "ref"), "--test", "biaxial", "--axial-strain", STRAIN,
+                             "--strain-per-step", 3e-6)
+        sizes = size_errors(work)
+        done = {}
+        for knob, values in KNOBS.items():
+            if knob == "backend" and args.skip_batch:
+                values = values[:1]
+            for value in values:
+                s = dict(DEFAULT, **{knob: value})
+                key = tuple(sorted(s.items()))
+                if key in done and knob != "particles":
+                    row = dict(done[key], knob=knob, value=value)
+                else:
+                    r = ref if s["particles"] == 400 else \
+                        yade_reference(prepared_rve(s["particles"], 1e5, 1), os.path.join(work, f"ref{value}"),
+                                       "--test", "biaxial", "--axial-strain", STRAIN, "--strain-per-step", 3e-6)
+                    row = measure(f"{knob}_{value}", knob, value, "single_element", single_element_options(s), r,
+                                  work, s == DEFAULT)
+                    done[key] = row
+                if knob == "particles":  # this knob's error is the RVE's representativeness
+                    row = dict(row, qp_rms_vs_own_dem=row["qp_rms"], qp_rms=sizes[value])
+                rows.append(dict(row, default=int(s == DEFAULT)))
+        if not args.skip_biaxial:
+            fine = ["--mesh", 2, 4, "--particles", 100, "--workers", 2]
+            steps = int(round(BIAXIAL_STRAIN / min(BIAXIAL_KNOBS["step"])))
+            _, finest, _, _ = run_demo("biaxial", os.path.join(work, "biaxial_finest"),
+                                       fine + ["--steps", steps, "--strain-per-step", min(BIAXIAL_KNOBS["step"]),
+                                               "--rtol", min(BIAXIAL_KNOBS["rtol"])])
+            done = {}
+            for knob, values in BIAXIAL_KNOBS.items():
+                for value in values:
+                    s = dict(BIAXIAL_DEFAULT, **{knob: value})
+                    key = tuple(sorted(s.items()))
+                    if key not in done:
+                        opts = fine + ["--steps", int(round(BIAXIAL_STRAIN / s["step"])), "--strain-per-step",
+                                       s["step"], "--rtol", s["rtol"]]
+                        done[key] = measure(f"biaxial_{knob}_{value}", knob, value, "biaxial", opts, finest, work,
+                                            s == BIAXIAL_DEFAULT)
+                    rows.append(dict(done[key], knob=knob, value=value, default=int(s == BIAXIAL_DEFAULT)))
+    write_rows("speed_accuracy.csv", rows)
+    report(rows)
+
+
+def report(rows):
+    """Print the Pareto check of each study and draw speed_accuracy.png."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    studies = list(dict.fromkeys(r["study"] for r in rows))
+    fig, axes = plt.subplots(1, len(studies), figsize=(6.2 * len(studies), 4.6), squeeze=False)
+    for ax, study in zip(axes[0], studies):
+        mine = [r for r in rows if r["study"] == study]
+        comparable = [r for r in mine if r["knob"] != "particles"]  # same error definition
+        unique = list({(r["wall_seconds"], r["qp_rms"]): r for r in comparable}.values())
+        front = [unique[i] for i in pareto([(r["wall_seconds"], r["qp_rms"]) for r in unique])]
+        for knob in dict.fromkeys(r["knob"] for r in mine):
+            pts = [r for r in mine if r["knob"] == knob]
+            ax.plot([r["wall_seconds"] for r in pts], [100 * r["qp_rms"] for r in pts], "o-", ms=5, label=knob)
+            for r in pts:
+                ax.annotate(f"{r['value']:g}" if isinstance(r["value"], float) else str(r["value"]),
+                            (r["wall_seconds"], 100 * r["qp_rms"]), fontsize=6, xytext=(3, 2),
+                            textcoords="offset points")
+        d = [r for r in mine if r["default"]][0]
+        ax.plot(d["wall_seconds"], 100 * d["qp_rms"], "*", color="k", ms=16, mfc="none", label="default")
+        f = sorted(front, key=lambda r: r["wall_seconds"])
+        ax.plot([r["wall_seconds"] for r in f], [100 * r["qp_rms"] for r in f], "k:", lw=1, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall seconds of the run (after set-up)")
+        ax.set_ylabel("q/p relative RMS error (%)")
+        ax.set_title({"single_element": f"single element to {100 * STRAIN:g} % vs pure DEM (rate 3e-6)",
+                      "biaxial": f"2x4 biaxial, 100 discs, to {100 * BIAXIAL_STRAIN:g} % vs its finest run"}[study],
+                     fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+        on_front = any(r["default"] for r in front)
+        print(f"{study}: default {'is' if on_front else 'is NOT'} on the Pareto front of {len(unique)} settings; "
+              f"front: " + "; ".join(f"{r['knob']}={r['value']} ({r['wall_seconds']:.1f} s, "
+                                     f"{100 * r['qp_rms']:.2f} %)" for r in f))
+    fig.tight_layout()
+    from runner import RESULTS
+    path = os.path.join(RESULTS, "speed_accuracy.png")
+    fig.savefig(path + ".tmp.png", dpi=90)
+    os.replace(path + ".tmp.png", path)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
