@@ -39,7 +39,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                                                 "preparing one from --particles/--pressure/--seed")
     ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
     ap.add_argument("--steps", type=int, default=steps, help="load steps")
-    ap.add_argument("--strain-per-step", type=float, default=strain, help="axial strain per load step")
+    ap.add_argument("--strain-per-step", type=float, default=strain, help="strain per load step (axial; shear in simple shear)")
     ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
     ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
     ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
@@ -62,12 +62,16 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     return ap
 
 
+def bad_option(name, msg):
+    """Exit 2 with ``error: NAME: MSG`` (printed once), before any computation."""
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"error: {name}: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
 def validate(args):
     """Check every option before any computation; exit 2 with a message naming the bad one."""
-    def bad(name, msg):
-        if MPI.COMM_WORLD.rank == 0:
-            print(f"error: {name}: {msg}", file=sys.stderr)
-        sys.exit(2)
+    bad = bad_option
     if args.mesh[0] < 1 or args.mesh[1] < 1:
         bad("--mesh", f"needs at least one element in each direction, got {args.mesh}")
     if args.particles < 10:
@@ -145,15 +149,18 @@ class FieldWriter:
         self.solver, self.fem = solver, fem
         self.V0 = fem.FunctionSpace(solver.msh, ("DG", 0))
         self.T0 = fem.TensorFunctionSpace(solver.msh, ("DG", 0))
+        self.total = fem.Function(solver.V)
+        degree = solver.msh.geometry.cmap.degree
+        self.disp = fem.Function(fem.VectorFunctionSpace(solver.msh, ("CG", degree)), name="displacement")
         self.file = io.XDMFFile(solver.comm, path, "w")
         self.file.write_mesh(solver.msh)
 
     def write(self, t, u, cells):
         """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
         from .quadrature import cell_function
-        disp = self.fem.Function(self.solver.V, name="displacement")
-        disp.x.array[:] = u
-        self.file.write_function(disp, t)
+        self.total.x.array[:] = u
+        self.disp.interpolate(self.total)  # into the geometry's Lagrange space (e.g. from serendipity)
+        self.file.write_function(self.disp, t)
         for name, values in cells.items():
             space = self.T0 if np.ndim(values) > 1 else self.V0
             self.file.write_function(cell_function(space, values, name), t)
@@ -176,7 +183,8 @@ def run(specimen, args, title):
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
-    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed) if comm.rank == 0 else None)
+    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed, loose=getattr(args, "loose", False))
+                       if comm.rank == 0 else None)
     rve = comm.bcast(rve, root=0)
     if comm.rank == 0 and not resume:
         config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
@@ -220,7 +228,7 @@ def run(specimen, args, title):
         rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
                      wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation",
                                                                     "sliding")})]
-        specimen.accepted(solver, rows[0])
+        specimen.accepted(solver, rows[0], acc_dev)
         micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
@@ -230,6 +238,7 @@ def run(specimen, args, title):
         fields.write(t, u, cells)
     try:
         k = first
+        start = specimen.progress(first, args.steps)
         while not specimen.finished(k, args.steps):
             k += 1
             t0 = time.perf_counter()
@@ -243,7 +252,7 @@ def run(specimen, args, title):
                        correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation", "sliding"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
-            specimen.accepted(solver, row)
+            specimen.accepted(solver, row, acc_dev)
             rows.append(row)
             last = specimen.finished(k, args.steps)
             history.append((float(k), solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro)))
@@ -257,7 +266,7 @@ def run(specimen, args, title):
                 checkpoint_seconds += time.perf_counter() - tc
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
-            left = elapsed / max(done - specimen.progress(first, args.steps), 1e-9) * (1 - done)
+            left = elapsed / max(done - start, 1e-9) * (1 - done)
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
                 f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; {specimen.summary(row)}; about {left:.0f} s left",
                 flush=True)

@@ -199,16 +199,21 @@ class MultiscaleSolver:
         return dmesh.meshtags(self.msh, self.msh.topology.dim - 1, idx[order].astype(np.int32), val[order])
 
     def _geometry_to_dofs(self):
-        """For each geometry node, the block index of the displacement dof at it (vertex-matching)."""
+        """The Lagrange space of the geometry's degree and, for each geometry node, its block dof there.
+
+        The mesh is moved through this space: the increment (of any element, e.g. serendipity, whose
+        dofs need not be point values) is interpolated into it, then read at the geometry nodes, so
+        curved (degree-2) geometry moves with its edge and interior nodes too.
+        """
+        degree = self.msh.geometry.cmap.degree
+        Vg = fem.VectorFunctionSpace(self.msh, ("CG", degree))
         gdm = self.msh.geometry.dofmap
-        dm = self.V.dofmap
         n_nodes = self.msh.geometry.x.shape[0]
         node_dof = np.full(n_nodes, -1, dtype=np.int64)
-        ncell = self.msh.topology.index_map(self.msh.topology.dim).size_local + \
-            self.msh.topology.index_map(self.msh.topology.dim).num_ghosts
-        nverts = gdm.links(0).size
-        for c in range(ncell):
-            node_dof[gdm.links(c)] = dm.cell_dofs(c)[:nverts]
+        imap = self.msh.topology.index_map(self.msh.topology.dim)
+        for c in range(imap.size_local + imap.num_ghosts):
+            node_dof[gdm.links(c)] = Vg.dofmap.cell_dofs(c)
+        self._move = fem.Function(Vg)
         return node_dof
 
     # -- boundary measures --------------------------------------------------
@@ -447,8 +452,9 @@ class MultiscaleSolver:
         self.stress_conv, self.tangent_conv = self._last
         self.u.x.array[:] += self.du.x.array
         x = self.msh.geometry.x
-        bs = self.V.dofmap.index_map_bs
-        d = self.du.x.array.reshape(-1, bs)
+        self._move.interpolate(self.du)
+        self._move.x.scatter_forward()
+        d = self._move.x.array.reshape(-1, 2)
         ok = self._geometry_dofs >= 0
         x[ok, :2] += d[self._geometry_dofs[ok], :2]
 

@@ -35,7 +35,7 @@ class Specimen:
         """(fraction of the prescribed increments for the next load step, check callable or None)."""
         return 1.0, None
 
-    def accepted(self, solver, row):
+    def accepted(self, solver, row, acc_dev):
         """Called with each converged step's response row (may add control columns to it)."""
 
     def restore(self, rows):

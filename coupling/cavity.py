@@ -1,0 +1,179 @@
+"""The thick-walled hollow cylinder (paper Figs. 10 and 11): a graded quarter-annulus mesh and the specimen.
+
+Geometry (Alsiny et al. 1992): inner radius 15 mm, outer radius 150 mm; a quarter
+(0 <= theta <= 90 deg) by symmetry.  The mesh is structured: ``nr`` element rings
+graded towards the cavity (radial sizes in geometric progression, outer/inner
+size ratio ``grading``; default: logarithmic spacing, i.e. near-square elements
+everywhere when nr and nt match) and ``nt`` elements around.  The geometry is
+quadratic (nine-node quadrilaterals): every node lies exactly on its circle, so
+the arcs are interpolated to O(h^4); displacements use ``element`` (default
+serendipity S2, the paper's eight-node element, with 2 x 2 Gauss points) or CG2.
+
+Boundary conditions: left (x = 0) u_x fixed, bottom (y = 0) u_y fixed (symmetry,
+smooth); outer surface: constant pressure p0 (a follower load on the current
+surface, the physically right choice under updated Lagrangian: a confining
+membrane's pressure acts normal to the deformed surface); inner surface: a
+radial displacement that grows by ``inflation / steps`` per step.
+Cavity pressure, from virtual work with the radial unit field e_r, which
+satisfies both symmetry conditions: int sigma : grad e_r dx = p_c L_in - p0 L_out
+on the current configuration, so p_c needs no nodal reactions (valid for
+serendipity dofs).  Differential pressure p_c - p0 (Pa); tension positive for
+stresses, pressures positive in compression.
+
+Localisation criterion: over the Gauss points at the same radius (same element
+ring, same radial position in the element), the ratio of the largest to the
+median deviatoric strain increment of the step; an axisymmetric (diffuse)
+deformation keeps it near 1.  Localisation starts at the
+first step where the largest ring ratio exceeds ``localisation_ratio`` (2).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from dolfinx import fem, mesh as dmesh
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from .quadrature import strain_voigt
+from .solver import Dirichlet, Pressure
+from .specimen import Specimen
+
+# DOLFINx's local node order of a nine-node quadrilateral (tensor-product vertices, then the edges
+# (v0 v1), (v0 v2), (v1 v3), (v2 v3), then the centre), as (i, j) offsets on a 2 x 2 node block
+Q9_NODES = ((0, 0), (2, 0), (0, 2), (2, 2), (1, 0), (0, 1), (2, 1), (1, 2), (1, 1))
+
+
+def ring_radii(r_in, r_out, nr, grading=None):
+    """nr + 1 radii from r_in to r_out; radial element sizes in geometric progression with last/first
+    size ratio ``grading`` (default: (r_out / r_in)^((nr - 1) / nr), logarithmic spacing)."""
+    if grading is None:
+        return r_in * (r_out / r_in) ** (np.arange(nr + 1) / nr)
+    if nr == 1 or np.isclose(grading, 1.0):
+        return np.linspace(r_in, r_out, nr + 1)
+    q = grading ** (1.0 / (nr - 1))
+    sizes = q ** np.arange(nr)
+    return r_in + (r_out - r_in) * np.concatenate([[0.0], np.cumsum(sizes)]) / sizes.sum()
+
+
+def quarter_annulus(comm, r_in=0.015, r_out=0.15, nr=8, nt=8, grading=None):
+    """Nine-node quadrilateral mesh of the quarter annulus; cells numbered ring by ring from the cavity
+    (original cell index = ring * nt + sector).  Built on rank 0 and distributed."""
+    radii = ring_radii(r_in, r_out, nr, grading)
+    # node rows: element boundaries and radial midpoints; angles likewise
+    rows = np.empty(2 * nr + 1)
+    rows[0::2] = radii
+    rows[1::2] = 0.5 * (radii[:-1] + radii[1:])
+    theta = np.linspace(0.0, np.pi / 2, 2 * nt + 1)
+    domain = ufl.Mesh(ufl.VectorElement("Q", ufl.quadrilateral, 2))
+    if comm.rank == 0:
+        R, T = np.meshgrid(rows, theta, indexing="ij")
+        x = np.column_stack([(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel()])
+        x[np.isclose(x, 0.0, atol=1e-15 * r_out)] = 0.0  # exact zeros on the symmetry lines
+        node = lambda i, j: i * (2 * nt + 1) + j  # noqa: E731
+        cells = np.array([[node(2 * a + di, 2 * b + dj) for di, dj in Q9_NODES]
+                          for a in range(nr) for b in range(nt)], dtype=np.int64)
+    else:
+        x, cells = np.zeros((0, 2)), np.zeros((0, 9), dtype=np.int64)
+    return dmesh.create_mesh(comm, cells, x, domain)
+
+
+@dataclass
+class CavitySpecimen(Specimen):
+    r_in: float = 0.015
+    r_out: float = 0.15
+    nr: int = 8
+    nt: int = 8
+    grading: float = None
+    pressure: float = 1.0e5       # outer pressure p0, Pa
+    inflation: float = 0.010      # final radial displacement of the cavity wall, m
+    steps: int = 40
+    element: tuple = ("S", 2)
+    qdegree: int = 2
+    localisation_ratio: float = 2.0
+
+    def __post_init__(self):
+        self.localised_at = None
+        self._last_dev = None
+
+    def mesh(self, comm):
+        return quarter_annulus(comm, self.r_in, self.r_out, self.nr, self.nt, self.grading)
+
+    def boundaries(self):
+        tol = 1e-6 * self.r_in
+        r = lambda x: np.hypot(x[0], x[1])  # noqa: E731
+        return {"inner": lambda x: np.isclose(r(x), self.r_in, atol=tol),
+                "outer": lambda x: np.isclose(r(x), self.r_out, atol=tol),
+                "left": lambda x: np.isclose(x[0], 0.0, atol=tol),
+                "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol)}
+
+    def dirichlet(self):
+        du = self.inflation / self.steps
+        radius = lambda x: np.hypot(x[0], x[1])  # noqa: E731
+        return [Dirichlet("left", 0, 0.0), Dirichlet("bottom", 1, 0.0),
+                Dirichlet("inner", 0, du, profile=lambda x: x[0] / radius(x)),
+                Dirichlet("inner", 1, du, profile=lambda x: x[1] / radius(x))]
+
+    def loads(self):
+        return [Pressure("outer", self.pressure)]
+
+    # -- measurements ------------------------------------------------------
+    def _forms(self, solver):
+        if not hasattr(self, "_work"):
+            msh = solver.msh
+            x = ufl.SpatialCoordinate(msh)
+            e_r = x / ufl.sqrt(ufl.dot(x, x))
+            one = fem.Constant(msh, PETSc.ScalarType(1.0))
+            tags = solver._facet_tags(["inner", "outer"])
+            ds = ufl.Measure("ds", domain=msh, subdomain_data=tags)
+            self._work = fem.form(ufl.inner(solver.q.stress, strain_voigt(e_r)) * solver.q.dx)
+            self._lengths = [fem.form(one * ds(solver._tag_of[w])) for w in ("inner", "outer")]
+        return self._work, self._lengths
+
+    def response(self, solver):
+        """Inflation (m), current cavity radius (m), cavity pressure p_c and p_c - p0 (Pa)."""
+        work, lengths = self._forms(solver)
+        total = lambda f: solver.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM)  # noqa: E731
+        w, l_in, l_out = total(work), total(lengths[0]), total(lengths[1])
+        p_c = (w + self.pressure * l_out) / l_in
+        r_c = l_in / (np.pi / 2)
+        return dict(inflation=r_c - self.r_in, cavity_radius=r_c, cavity_pressure=p_c,
+                    differential_pressure=p_c - self.pressure)
+
+    def accepted(self, solver, row, acc_dev):
+        """Localisation indicator of the step (largest ring ratio of max / median deviatoric increment)."""
+        comm = solver.comm
+        # Gauss points at the same radius: same ring, same radial reference coordinate in the cell
+        xi = np.round(solver.q.points[solver.q.gps[:, 1], 0], 9)
+        rings = 10 * (solver.q.gps[:, 0] // self.nt) + np.searchsorted(np.unique(solver.q.points[:, 0].round(9)), xi)
+        inc = acc_dev - (self._last_dev if self._last_dev is not None else 0.0)
+        self._last_dev = acc_dev.copy()
+        rings, inc = np.concatenate(comm.allgather(rings)), np.concatenate(comm.allgather(inc))
+        ratio = 1.0
+        for ring in np.unique(rings):
+            v = inc[rings == ring]
+            med = np.median(v)
+            if med > 0:
+                ratio = max(ratio, float(v.max() / med))
+        if row["step"] > 0 and self.localised_at is None and ratio > self.localisation_ratio:
+            self.localised_at = row["step"]
+        row.update(localisation_ratio=ratio if row["step"] > 0 else 1.0,
+                   localised=int(self.localised_at is not None))
+
+    def restore(self, rows):
+        hits = [r["step"] for r in rows if r.get("localised")]
+        self.localised_at = hits[0] if hits else None
+
+    def summary(self, row):
+        return (f"inflation {1e3 * row['inflation']:.2f} mm, p_c - p0 {row['differential_pressure'] / 1e3:.1f} kPa, "
+                f"ring ratio {row['localisation_ratio']:.2f}"
+                + (f", localised since step {self.localised_at}" if self.localised_at else ""))
+
+
+def lame_radial_displacement(r, r_in, r_out, u_in, p_out, young, poisson):
+    """Plane-strain Lame solution u(r) = A r + B / r with u(r_in) = u_in and sigma_rr(r_out) = -p_out."""
+    lam = young * poisson / ((1 + poisson) * (1 - 2 * poisson))
+    mu = young / (2 * (1 + poisson))
+    # sigma_rr = 2 (lam + mu) A - 2 mu B / r^2
+    m = np.array([[r_in, 1 / r_in], [2 * (lam + mu), -2 * mu / r_out ** 2]])
+    a, b = np.linalg.solve(m, [u_in, -p_out])
+    return a * np.asarray(r) + b / np.asarray(r)

@@ -1,0 +1,163 @@
+"""The cyclic simple-shear specimen (paper Figs. 7 to 9) and its load control.
+
+A W x H rectangle of NX x NY quadrilaterals (paper: 15 x 10) in a simple-shear
+box with rigid, hinged side walls:
+
+* bottom: fixed (both components);
+* top: a rigid platen; its horizontal displacement is the control; vertically it
+  carries the constant normal stress (``pressure``, the initial confining value,
+  shared by the platen's nodes as a rigid platen would) or, with
+  ``constant_volume``, it is held (no vertical displacement: no volume change);
+* sides: tied to the box, horizontal displacement u_x = u_top * y / H (the walls
+  turn about their bottom hinges), vertical displacement free (smooth walls).
+
+These are the boundary conditions of a simple-shear apparatus with rotating
+walls: every boundary follows the homogeneous simple shear u_x = gamma y, so a
+single element deforms exactly like the periodic RVE of the pure-DEM reference
+(gamma controlled, exx = 0, syy held or eyy = 0), and a mesh shows where the
+specimen departs from uniform shear.
+
+Control (per half cycle): stress-controlled, the top moves in steps of
+``shear_per_step`` x H until the mean shear stress on the top (horizontal force
+/ width) reaches +amplitude, then back until -amplitude, for ``cycles`` cycles;
+a step that would overshoot the amplitude by more than ``tolerance`` x amplitude
+is ended early at the secant estimate of the turning point.  Constant volume:
+strain-controlled, gamma = u_top / H reverses at +-amplitude exactly.
+Liquefaction: the mean p of the Gauss points below ``liquefaction_ratio`` x its
+initial value.  Tension positive; shear stress and strain positive for the top
+moving in +x.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from dolfinx import mesh as dmesh
+from mpi4py import MPI
+
+from .solver import Dirichlet, Platen, Pressure
+from .specimen import Specimen
+
+
+@dataclass
+class SimpleShearSpecimen(Specimen):
+    width: float = 0.15
+    height: float = 0.10
+    nx: int = 15
+    ny: int = 10
+    pressure: float = 1.0e5
+    amplitude: float = 3.0e4       # Pa (shear stress), or a shear strain with constant_volume
+    cycles: int = 2
+    shear_per_step: float = 1e-3   # shear strain increment of a full load step
+    constant_volume: bool = False
+    tolerance: float = 0.02        # allowed overshoot of the stress amplitude, relative
+    liquefaction_ratio: float = 0.05
+    fixed_steps = False
+
+    def __post_init__(self):
+        self.direction, self.reversals = 1.0, 0
+        self.tau_start = 0.0
+        self.p0, self.liquefied_at = None, None
+
+    def mesh(self, comm):
+        return dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([self.width, self.height])],
+                                      [self.nx, self.ny], dmesh.CellType.quadrilateral)
+
+    def boundaries(self):
+        w, h = self.width, self.height
+        tol = 1e-9 * max(w, h)
+        return {"left": lambda x: np.isclose(x[0], 0.0, atol=tol), "right": lambda x: np.isclose(x[0], w, atol=tol),
+                "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol), "top": lambda x: np.isclose(x[1], h, atol=tol),
+                "sides": lambda x: np.isclose(x[0], 0.0, atol=tol) | np.isclose(x[0], w, atol=tol)}
+
+    def dirichlet(self):
+        h = self.height
+        bcs = [Dirichlet("bottom", 0, 0.0), Dirichlet("bottom", 1, 0.0),
+               Dirichlet("sides", 0, self.shear_per_step * h, profile=lambda x: x[1] / h),
+               Dirichlet("top", 0, self.shear_per_step * h)]
+        if self.constant_volume:
+            bcs.append(Dirichlet("top", 1, 0.0))
+        self._driven = bcs[2:4]
+        return bcs
+
+    def loads(self):
+        return [] if self.constant_volume else [Pressure("top", self.pressure)]
+
+    def platens(self):
+        return [] if self.constant_volume else [Platen("top", 1)]
+
+    # -- measurements ----------------------------------------------------
+    def response(self, solver):
+        """Shear strain (top displacement / H), top stresses from the platen force, mean p of the RVEs."""
+        w = self.width  # the top keeps its width in simple shear
+        ux = solver.boundary_mean("top", 0) - self.width / 2
+        uy = solver.boundary_mean("top", 1) - self.height
+        s = solver.stress_conv
+        n = solver.comm.allreduce(len(s), op=MPI.SUM)
+        p = solver.comm.allreduce(float(-(s[:, 0] + s[:, 1]).sum() / 2), op=MPI.SUM) / max(n, 1)
+        return dict(shear_strain=ux / self.height, vertical_strain=uy / self.height,
+                    shear_stress=solver.boundary_force("top", 0) / w, normal_stress=solver.boundary_force("top", 1) / w,
+                    p=p)
+
+    # -- control -----------------------------------------------------------
+    def _set_direction(self):
+        for bc in self._driven:
+            bc.per_step = self.direction * self.shear_per_step * self.height
+
+    def control(self, solver):
+        self._set_direction()
+        if self.constant_volume:  # end the step exactly on the strain amplitude
+            gamma = self._gamma
+            left = (self.amplitude - self.direction * gamma) / self.shear_per_step
+            return (min(1.0, left) if left > 1e-9 else 1.0), None
+        self.tau_start = self._tau
+        return 1.0, self._turning
+
+    def _turning(self, solver, reached):
+        """Secant estimate of the fraction at which the shear stress reaches the amplitude, if overshot."""
+        tau = solver.boundary_force("top", 0) / self.width
+        over = self.direction * tau - self.amplitude
+        if over <= self.tolerance * self.amplitude:
+            return None
+        rise = self.direction * (tau - self.tau_start)
+        if rise <= 0:
+            return None
+        return reached * (self.amplitude - self.direction * self.tau_start) / rise
+
+    def accepted(self, solver, row, acc_dev):
+        self._gamma, self._tau = row["shear_strain"], row["shear_stress"]
+        if self.p0 is None:
+            self.p0 = row["p"]
+        if row["step"] > 0:
+            if self.constant_volume:
+                turned = self.direction * row["shear_strain"] >= self.amplitude - 1e-9 * self.shear_per_step
+            else:
+                turned = self.direction * row["shear_stress"] >= (1 - self.tolerance) * self.amplitude
+            if turned:
+                self.direction, self.reversals = -self.direction, self.reversals + 1
+        if self.liquefied_at is None and row["p"] < self.liquefaction_ratio * self.p0:
+            self.liquefied_at = row["step"]
+        row.update(direction=self.direction, reversals=self.reversals, cycle=self.reversals / 2,
+                   liquefied=int(self.liquefied_at is not None))
+
+    def restore(self, rows):
+        self.p0 = rows[0]["p"]
+        last = rows[-1]
+        self.direction, self.reversals = float(last["direction"]), int(last["reversals"])
+        self._gamma, self._tau = last["shear_strain"], last["shear_stress"]
+        liq = [r["step"] for r in rows if r.get("liquefied")]
+        self.liquefied_at = liq[0] if liq else None
+
+    def finished(self, k, steps):
+        return self.reversals >= 2 * self.cycles or k >= steps
+
+    def progress(self, k, steps):
+        return max(self.reversals / (2 * self.cycles), k / steps)
+
+    def summary(self, row):
+        return (f"gamma {row['shear_strain']:+.5f}, tau {row['shear_stress'] / 1e3:+.2f} kPa, sigma_n "
+                f"{row['normal_stress'] / 1e3:.2f} kPa, p {row['p'] / 1e3:.2f} kPa, cycle {row['cycle']:.1f}"
+                + (f", liquefied since step {self.liquefied_at}" if self.liquefied_at is not None else ""))
+
+    def micro_points(self, xy, deviatoric, void_ratio):
+        """The Gauss point nearest the specimen's centre (the paper's N 390)."""
+        centre = xy.mean(axis=0)
+        return {"middle": int(np.argmin(np.sum((xy - centre) ** 2, axis=1)))}

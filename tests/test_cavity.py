@@ -1,0 +1,96 @@
+"""Cavity inflation (issue 9): the quarter-annulus mesh, the Lame solution, a short multiscale run."""
+import numpy as np
+import pytest
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from conftest import ROOT, run_py
+
+R_IN, R_OUT = 0.015, 0.15
+
+
+def area(msh):
+    from dolfinx import fem
+    return fem.assemble_scalar(fem.form(fem.Constant(msh, PETSc.ScalarType(1.0)) * ufl.dx(domain=msh)))
+
+
+def test_mesh_radii_area_element_type_and_tags():
+    from dolfinx import mesh as dmesh
+    from coupling.cavity import CavitySpecimen, quarter_annulus
+    exact = np.pi / 4 * (R_OUT ** 2 - R_IN ** 2)
+    errors = {}
+    for n in (8, 16):
+        msh = quarter_annulus(MPI.COMM_WORLD, R_IN, R_OUT, nr=n, nt=n)
+        assert msh.topology.cell_type == dmesh.CellType.quadrilateral
+        assert msh.geometry.cmap.degree == 2 and msh.geometry.dofmap.links(0).size == 9  # nine-node cells
+        r = np.hypot(*msh.geometry.x[:, :2].T)
+        assert abs(r.min() - R_IN) < 1e-12 * R_OUT and abs(r.max() - R_OUT) < 1e-12 * R_OUT
+        errors[n] = abs(area(msh) / exact - 1)
+    # nodes on the circles: the quadratic arcs converge at fourth order; 1e-6 from 16 elements around
+    assert errors[16] < 1e-6, errors
+    assert errors[8] / errors[16] > 12, errors
+    spec = CavitySpecimen(nr=6, nt=5)
+    msh = spec.mesh(MPI.COMM_WORLD)
+    tdim = msh.topology.dim
+    msh.topology.create_connectivity(tdim - 1, tdim)
+    counts = {name: len(dmesh.locate_entities_boundary(msh, tdim - 1, m)) for name, m in spec.boundaries().items()}
+    assert counts == {"inner": 5, "outer": 5, "left": 6, "bottom": 6}
+    # graded towards the cavity: radial sizes grow outwards, first ring thinnest
+    from coupling.cavity import ring_radii
+    for grading in (None, 5.0):
+        radii = ring_radii(R_IN, R_OUT, 6, grading)
+        sizes = np.diff(radii)
+        assert abs(radii[0] - R_IN) < 1e-15 and abs(radii[-1] - R_OUT) < 1e-15 and np.all(np.diff(sizes) > 0)
+    assert np.isclose(np.diff(ring_radii(R_IN, R_OUT, 6, 5.0))[-1] / np.diff(ring_radii(R_IN, R_OUT, 6, 5.0))[0], 5)
+
+
+@pytest.mark.parametrize("element,qdegree", [(("S", 2), 2), (("CG", 2), 4)])
+def test_elastic_solver_reproduces_lame(element, qdegree):
+    from dolfinx import fem
+    from coupling.cavity import CavitySpecimen, lame_radial_displacement
+    from coupling.farms import ElasticFarm
+    from coupling.solver import MultiscaleSolver
+    young, nu, u_c = 1e7, 0.3, 1e-4
+    spec = CavitySpecimen(nr=8, nt=8, inflation=u_c, steps=1, element=element, qdegree=qdegree)
+    solver = MultiscaleSolver(spec.mesh(MPI.COMM_WORLD), spec.boundaries(), lambda g: ElasticFarm(g, young, nu),
+                              spec.dirichlet(), spec.loads(), element=spec.element, qdegree=spec.qdegree,
+                              log=lambda *a, **k: None)
+    x0 = solver.msh.geometry.x[:, :2].copy()
+    rep = solver.step()
+    assert rep.iterations == 1
+    Vg = fem.VectorFunctionSpace(solver.msh, ("CG", 2))
+    u = fem.Function(Vg)
+    u.interpolate(solver.u)
+    d = u.x.array.reshape(-1, 2)[solver._geometry_dofs]
+    r = np.hypot(*x0.T)
+    ur = np.sum(d * x0, axis=1) / r
+    exact = lame_radial_displacement(r, R_IN, R_OUT, u_c, spec.pressure, young, nu)
+    err = np.max(np.abs(ur - exact)) / np.max(np.abs(exact))
+    hoop = np.max(np.abs(d[:, 1] * x0[:, 0] - d[:, 0] * x0[:, 1]) / r) / np.max(np.abs(exact))
+    assert err < 0.01 and hoop < 0.01, (err, hoop)
+    # the cavity pressure from virtual work equals the Lame radial stress at the cavity
+    lam, mu = young * nu / ((1 + nu) * (1 - 2 * nu)), young / (2 * (1 + nu))
+    h = 1e-7
+    dudr = (lame_radial_displacement(R_IN + h, R_IN, R_OUT, u_c, spec.pressure, young, nu) -
+            lame_radial_displacement(R_IN - h, R_IN, R_OUT, u_c, spec.pressure, young, nu)) / (2 * h)
+    srr = (lam + 2 * mu) * dudr + lam * u_c / R_IN
+    resp = spec.response(solver)
+    assert abs(resp["cavity_pressure"] - (-srr)) < 0.02 * abs(srr), (resp, srr)
+    solver.close()
+
+
+def test_short_multiscale_cavity_run(tmp_path, cache):
+    from coupling.run import read_csv
+    out = tmp_path / "cavity"
+    log = run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
+                 "--steps", 3, "--inflation", 0.0006, timeout=900)
+    assert "localis" in log
+    r = read_csv(out / "response.csv")
+    # starts at the outer pressure (differential zero) and rises as the cavity is pushed out
+    assert abs(r["differential_pressure"][0]) < 0.02 * 1e5
+    assert np.all(np.diff(r["differential_pressure"]) > 0) and r["differential_pressure"][-1] > 0.05e5
+    assert np.allclose(r["inflation"], np.arange(4) * 0.0002, atol=2e-6)
+    import meshio
+    mesh = meshio.read(out / "fields.xdmf")
+    assert "quad9" in mesh.cells_dict
