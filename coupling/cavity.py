@@ -130,13 +130,14 @@ class CavitySpecimen(Specimen):
         return self._work, self._lengths
 
     def response(self, solver):
-        """Inflation (m), current cavity radius (m), cavity pressure p_c and p_c - p0 (Pa)."""
+        """Inflation (prescribed radial displacement of the cavity, m), cavity radius (m), cavity pressure
+        p_c and p_c - p0 (Pa)."""
         work, lengths = self._forms(solver)
         total = lambda f: solver.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM)  # noqa: E731
         w, l_in, l_out = total(work), total(lengths[0]), total(lengths[1])
         p_c = (w + self.pressure * l_out) / l_in
-        r_c = l_in / (np.pi / 2)
-        return dict(inflation=r_c - self.r_in, cavity_radius=r_c, cavity_pressure=p_c,
+        u_c = solver.step_count * self.inflation / self.steps  # prescribed: whole steps only
+        return dict(inflation=u_c, cavity_radius=self.r_in + u_c, cavity_pressure=p_c,
                     differential_pressure=p_c - self.pressure)
 
     def accepted(self, solver, row, acc_dev):

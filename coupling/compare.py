@@ -171,3 +171,36 @@ def cyclic_report(args, spec, title, reference=False):
               f"(lowest {ms['p'].min() / 1e3:.1f} kPa) over {ms['cycle'][-1]:.1f} cycles")
     plot_cyclic(ms, ref, os.path.join(out, "response.png"), title)
     return dev
+
+
+def cavity_report(args, spec):
+    """After a cavity-inflation run (rank 0): peak and localisation report, and response.png (Fig. 10b)."""
+    if MPI.COMM_WORLD.rank != 0:
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out = os.path.abspath(args.out)
+    r = read_csv(os.path.join(out, "response.csv"))
+    i = int(np.argmax(r["differential_pressure"]))
+    loc = np.where(r["localised"] > 0)[0]
+    print(f"peak differential cavity pressure {r['differential_pressure'][i] / 1e3:.1f} kPa at inflation "
+          f"{1e3 * r['inflation'][i]:.2f} mm (step {int(r['step'][i])}); "
+          + (f"localisation starts at step {int(r['step'][loc[0]])} (inflation {1e3 * r['inflation'][loc[0]]:.2f} mm, "
+             f"ring ratio {r['localisation_ratio'][loc[0]]:.2f} > {spec.localisation_ratio:g})" if len(loc)
+             else f"no localisation detected (largest ring ratio {r['localisation_ratio'].max():.2f})"))
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.plot(1e3 * r["inflation"], r["differential_pressure"] / 1e3, "o-", ms=3)
+    if len(loc):
+        ax.axvline(1e3 * r["inflation"][loc[0]], color="k", ls=":", lw=1, label="localisation starts")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("cavity inflation u_c (mm)")
+    ax.set_ylabel("differential cavity pressure p_c - p_0 (kPa)")
+    ax.set_title(f"cavity inflation, {spec.nr} x {spec.nt} elements", fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = os.path.join(out, "response.png")
+    fig.savefig(path + ".tmp.png", dpi=110)
+    plt.close(fig)
+    os.replace(path + ".tmp.png", path)
+    return r

@@ -39,7 +39,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                                                 "preparing one from --particles/--pressure/--seed")
     ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
     ap.add_argument("--steps", type=int, default=steps, help="load steps")
-    ap.add_argument("--strain-per-step", type=float, default=strain, help="strain per load step (axial; shear in simple shear)")
+    if strain is not None:  # (the cavity demo's increments come from --inflation / --steps instead)
+        ap.add_argument("--strain-per-step", type=float, default=strain,
+                        help="strain per load step (axial; shear in simple shear)")
     ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
     ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
     ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
@@ -77,7 +79,7 @@ def validate(args):
     if args.particles < 10:
         bad("--particles", f"at least 10 discs per RVE, got {args.particles}")
     for name in ("pressure", "strain_per_step", "dem_strain_rate", "rtol", "utol"):
-        if not getattr(args, name) > 0:
+        if not getattr(args, name, 1.0) > 0:
             bad("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
     if args.steps < 1:
         bad("--steps", f"must be at least 1, got {args.steps}")

@@ -41,3 +41,13 @@ def small_rve(cache):
     """A prepared 60-disc dense RVE (through the coupling's own cache)."""
     from coupling.rve_files import prepared_rve
     return prepared_rve(60, 1e5, seed=2)
+
+
+def paraview_fields(path):
+    """(cell field names, point field names, time values) of an XDMF file as ParaView's reader sees them."""
+    code = ("from paraview.simple import *\n"
+            f"r = XDMFReader(FileNames=[{str(path)!r}]); r.UpdatePipeline()\n"
+            "print('FIELDS', sorted(r.CellData.keys()), sorted(r.PointData.keys()), list(r.TimestepValues))")
+    p = subprocess.run(["pvpython", "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
+    line = [l for l in p.stdout.splitlines() if l.startswith("FIELDS")][-1]
+    return eval(line[7:].replace("] [", "], [").join(["(", ")"]))

@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ENV, PY, ROOT, run_py
+from conftest import ENV, PY, ROOT, paraview_fields, run_py
 from coupling.run import read_csv
 
 
@@ -81,12 +81,7 @@ def test_fields_xdmf_reads_back_as_cell_data(short_run):
         t, point_data, cell_data = reader.read_data(reader.num_steps - 1)
         assert point_data or cell_data
     # ParaView sees every field, as cell data, at every step
-    code = ("from paraview.simple import *\n"
-            f"r = XDMFReader(FileNames=[{str(out / 'fields.xdmf')!r}]); r.UpdatePipeline()\n"
-            "print('FIELDS', sorted(r.CellData.keys()), sorted(r.PointData.keys()), list(r.TimestepValues))")
-    p = subprocess.run(["pvpython", "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
-    line = [l for l in p.stdout.splitlines() if l.startswith("FIELDS")][-1]
-    cell, point, times = eval(line[7:].replace("] [", "], [").join(["(", ")"]))
+    cell, point, times = paraview_fields(out / "fields.xdmf")
     assert {"stress", "p", "q", "void_ratio", "deviatoric_strain", "particle_rotation", "coordination",
             "fabric_anisotropy"} <= set(cell)
     assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]

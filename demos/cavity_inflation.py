@@ -1,0 +1,49 @@
+"""Cavity inflation in a thick-walled hollow cylinder of dense sand (paper Figs. 10 and 11).
+
+Steps: prepare a dense RVE; mesh a quarter of the cylinder (inner radius 15 mm,
+outer 150 mm, graded towards the cavity); fix the symmetry lines' normal
+displacements; hold 100 kPa on the outer surface; push the cavity wall out
+radially until ``--inflation`` (10 mm); write the differential cavity pressure
+against inflation (response.csv, response.png), fields.xdmf (shear strain, void
+ratio, particle rotation, ...) and the step where localisation starts.
+``--mesh NR NT``: element rings and sectors.  ``--paper``: 16 x 16 eight-node
+elements of 400-disc RVEs in 100 steps.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from coupling import run, compare  # noqa: E402
+from coupling.cavity import CavitySpecimen  # noqa: E402
+
+QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=1e-2)
+PAPER = dict(mesh=[16, 16], particles=400, steps=100)
+
+
+def main(argv=None):
+    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap.add_argument("--inflation", type=float, default=0.010, help="final radial displacement of the cavity, m")
+    ap.add_argument("--grading", type=float, default=None,
+                    help="outer / inner radial element size (default: logarithmic spacing)")
+    ap.add_argument("--element", default="S2", choices=["S2", "CG2"],
+                    help="eight-node serendipity (2 x 2 Gauss points) or nine-node Lagrange (3 x 3)")
+    ap.add_argument("--paper", action="store_true", help="16 x 16 elements of 400-disc RVEs, 100 steps")
+    argv = sys.argv[1:] if argv is None else argv
+    if "--paper" in argv:
+        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"])
+    args = ap.parse_args(argv)
+    run.validate(args)
+    if not 0 < args.inflation < 0.05:
+        run.bad_option("--inflation", f"must be between 0 and 0.05 m, got {args.inflation}")
+    if args.grading is not None and not args.grading > 0:
+        run.bad_option("--grading", f"must be positive, got {args.grading}")
+    element, qdegree = {"S2": (("S", 2), 2), "CG2": (("CG", 2), 4)}[args.element]
+    spec = CavitySpecimen(nr=args.mesh[0], nt=args.mesh[1], grading=args.grading, pressure=args.pressure,
+                          inflation=args.inflation, steps=args.steps, element=element, qdegree=qdegree)
+    run.run(spec, args, "cavity inflation")
+    compare.cavity_report(args, spec)
+
+
+if __name__ == "__main__":
+    main()
