@@ -110,21 +110,21 @@ def cyclic_deviations(ms, ref, amplitude_stress):
 
 
 def plot_cyclic(ms, ref, path, title):
-    """Fig. 8: (a) shear stress against shear strain loops, (b) normal stress against shear stress
-    (kPa, compression plotted positive), multiscale and (if given) the pure-DEM reference."""
+    """Fig. 8: (a) shear stress against shear strain loops, (b) the stress path: shear stress against
+    the mean stress p of the RVEs (kPa, compression positive), multiscale and (if given) pure DEM."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
-    series = [(ms["shear_strain"], ms["shear_stress"], ms["normal_stress"], "o-", "multiscale FEM x DEM")]
+    series = [(ms["shear_strain"], ms["shear_stress"], ms["p"], "o-", "multiscale FEM x DEM")]
     if ref is not None:
-        series.append((ref["shear_strain"], ref["sxy"], ref["syy"], "-", "pure DEM (one RVE)"))
-    for g, tau, sn, style, label in series:
+        series.append((ref["shear_strain"], ref["sxy"], ref["p"], "-", "pure DEM (one RVE)"))
+    for g, tau, p, style, label in series:
         ax[0].plot(100 * g, tau / 1e3, style, ms=2, lw=1, label=label)
-        ax[1].plot(-sn / 1e3, tau / 1e3, style, ms=2, lw=1, label=label)
+        ax[1].plot(p / 1e3, tau / 1e3, style, ms=2, lw=1, label=label)
     ax[0].set_xlabel("shear strain (%)")
     ax[0].set_ylabel("shear stress (kPa)")
-    ax[1].set_xlabel("normal stress on the top (kPa, compression positive)")
+    ax[1].set_xlabel("mean stress p (kPa, compression positive)")
     ax[1].set_ylabel("shear stress (kPa)")
     for a in ax:
         a.grid(alpha=0.3)

@@ -136,6 +136,8 @@ def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_st
             direction, reversals = -direction, reversals + 1
         if out[-1]["p"] < liquefaction_ratio * p0:
             break
+    if out[-1]["cycle"] != reversals / 2:  # the final state, marked as past its last turning point
+        out.append(dict(ctl.row(), cycle=reversals / 2))
     return out
 
 
