@@ -23,7 +23,9 @@ stresses, pressures positive in compression.
 Localisation criterion: over the Gauss points at the same radius (same element
 ring, same radial position in the element), the ratio of the largest to the
 median deviatoric strain increment of the step; an axisymmetric (diffuse)
-deformation keeps it near 1.  Localisation starts at the
+deformation keeps it near 1.  Only radii whose median increment is at least a
+tenth of the largest count (further out the increments are small and the RVEs'
+fluctuations, not localisation, set the ratio).  Localisation starts at the
 first step where the largest ring ratio exceeds ``localisation_ratio`` (2).
 """
 from dataclasses import dataclass
@@ -150,11 +152,12 @@ class CavitySpecimen(Specimen):
         self._last_dev = acc_dev.copy()
         rings, inc = np.concatenate(comm.allgather(rings)), np.concatenate(comm.allgather(inc))
         ratio = 1.0
-        for ring in np.unique(rings):
-            v = inc[rings == ring]
-            med = np.median(v)
-            if med > 0:
-                ratio = max(ratio, float(v.max() / med))
+        medians = {ring: np.median(inc[rings == ring]) for ring in np.unique(rings)}
+        strongest = max(medians.values(), default=0.0)
+        for ring, med in medians.items():
+            # rings far from the cavity strain little; there the RVEs' noise, not localisation, sets the ratio
+            if med > 0.1 * strongest and med > 0:
+                ratio = max(ratio, float(inc[rings == ring].max() / med))
         if row["step"] > 0 and self.localised_at is None and ratio > self.localisation_ratio:
             self.localised_at = row["step"]
         row.update(localisation_ratio=ratio if row["step"] > 0 else 1.0,

@@ -51,6 +51,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
+    ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
+    ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
+                    help="relaxation of the Newton corrections (Aitken / Irons-Tuck) or plain corrections")
     ap.add_argument("--no-predictor", dest="predictor", action="store_false",
                     help="start each step from zero instead of the previous step's increment")
     ap.add_argument("--checkpoint-every", type=int, default=5,
@@ -99,6 +102,8 @@ def validate(args):
         if not os.path.exists(args.rve[: -len(".xml.bz2")] + ".json"):
             bad("--rve", f"{args.rve}: its summary {args.rve[:-8]}.json (written by yade_rve prepare) is missing")
         args.rve = os.path.abspath(args.rve)
+    if args.max_cuts < 0:
+        bad("--max-cuts", f"must be at least 0, got {args.max_cuts}")
     if args.max_iter < 1:
         bad("--max-iter", f"must be at least 1, got {args.max_iter}")
     if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
@@ -198,7 +203,8 @@ def run(specimen, args, title):
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
                          tangent=args.tangent)
 
-    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor)
+    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
+                         max_cuts=args.max_cuts, acceleration=args.acceleration)
     log(f"{title}: {args.mesh[0]} x {args.mesh[1]} elements, {args.particles}-disc RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))

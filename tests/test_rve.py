@@ -56,6 +56,8 @@ def test_tangent_symmetric_psd_and_predictive(checks):
     ds, pred, pert = map(np.array, (r["elastic_ds"], r["elastic_pred"], r["perturbation_pred"]))
     assert np.linalg.norm(pred - ds) < 0.10 * np.linalg.norm(ds)
     assert np.linalg.norm(pert - ds) < 0.10 * np.linalg.norm(ds)
+    trial = np.array(r["trial_tangent_pred"])  # --tangent perturbation: the same, taken at the trial
+    assert np.linalg.norm(trial - ds) < 0.10 * np.linalg.norm(ds) and r["trial_tangent_keeps_trial"]
     relaxed = np.array(r["relaxed_ds"])  # non-affine relaxation only softens: work below Eq. 5's
     de = np.array([2e-6, -3e-6, 1e-6])
     assert 0 < relaxed @ de < pred @ de

@@ -65,6 +65,12 @@ def main(work):
     r["elastic_pred"] = (d_conv @ de).tolist()
     r["perturbation_pred"] = (rve.perturbation_tangent(1e-6) @ de).tolist()
     r["elastic_tangent"] = d_conv.tolist()
+    # the coupling's perturbation-tangent option: finite differences at the trial, which it keeps
+    trial = RVE(big, tangent="perturbation", perturbation=1e-6)
+    st, tt, _ = trial.apply(dh)
+    r["trial_tangent_pred"] = (tt @ de).tolist()
+    trial.commit()
+    r["trial_tangent_keeps_trial"] = bool(np.array_equal(st, sd) and np.array_equal(trial.current_stress(), sd))
 
     rve = RVE(a)
     s1, _, _ = rve.apply(dH)
