@@ -163,7 +163,8 @@ class CavitySpecimen(Specimen):
         row.update(localisation_ratio=ratio if row["step"] > 0 else 1.0,
                    localised=int(self.localised_at is not None))
 
-    def restore(self, rows):
+    def restore(self, rows, acc_dev):
+        self._last_dev = np.array(acc_dev, copy=True)
         hits = [r["step"] for r in rows if r.get("localised")]
         self.localised_at = hits[0] if hits else None
 

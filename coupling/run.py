@@ -228,7 +228,7 @@ def run(specimen, args, title):
         solver.drive_prev = drive if drive is not None and drive.size else None
         solver.step_count = first = saved["step"]
         acc_dev, rows = data["acc_dev"], saved["rows"]
-        specimen.restore(rows)
+        specimen.restore(rows, acc_dev)
     else:
         first, history = 0, []
         acc_dev = np.zeros(solver.q.n)

@@ -138,7 +138,7 @@ class SimpleShearSpecimen(Specimen):
         row.update(direction=self.direction, reversals=self.reversals, cycle=self.reversals / 2,
                    liquefied=int(self.liquefied_at is not None))
 
-    def restore(self, rows):
+    def restore(self, rows, acc_dev):
         self.p0 = rows[0]["p"]
         last = rows[-1]
         self.direction, self.reversals = float(last["direction"]), int(last["reversals"])

@@ -38,8 +38,9 @@ class Specimen:
     def accepted(self, solver, row, acc_dev):
         """Called with each converged step's response row (may add control columns to it)."""
 
-    def restore(self, rows):
-        """Rebuild the control state from the response rows of a resumed run."""
+    def restore(self, rows, acc_dev):
+        """Rebuild the control state from the response rows (and the accumulated deviatoric strain of the
+        Gauss points) of a resumed run."""
 
     def finished(self, k, steps):
         return k >= steps

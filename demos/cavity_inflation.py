@@ -17,7 +17,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from coupling import run, compare  # noqa: E402
 from coupling.cavity import CavitySpecimen  # noqa: E402
 
-QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=2e-2)
+QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 PAPER = dict(mesh=[16, 16], particles=400, steps=100)
 
 

@@ -65,16 +65,26 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
     same(clean, read_csv(tmp_path / "o" / "response.csv"))
 
 
-def test_killed_run_resumes_to_the_same_response(tmp_path, cache):
-    opts = ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3", "--no-reference",
-            "--checkpoint-every", "2"]
-    whole = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(tmp_path / "whole"),
-                            *opts], env=ENV, capture_output=True, text=True, timeout=900)
+RESUMABLE = {  # demo -> options of a short run with a checkpoint at step 2
+    "single_element": ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3", "--no-reference",
+                       "--checkpoint-every", "2"],
+    # stress-controlled reversals: the control state (direction, turning points) must survive the restart
+    "cyclic_simple_shear": ["--single-element", "--amplitude", "1.5e4", "--cycles", "1", "--strain-per-step",
+                            "2e-3", "--no-reference", "--checkpoint-every", "2"],
+}
+
+
+@pytest.mark.parametrize("demo", sorted(RESUMABLE))
+def test_killed_run_resumes_to_the_same_response(tmp_path, cache, demo):
+    opts = RESUMABLE[demo]
+    script = str(ROOT / "demos" / f"{demo}.py")
+    whole = subprocess.run([PY, script, "--out", str(tmp_path / "whole"), *opts], env=ENV, capture_output=True,
+                           text=True, timeout=900)
     assert whole.returncode == 0, whole.stdout[-2000:]
     import signal
     import time
     out = tmp_path / "cut"
-    p = subprocess.Popen([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(out), *opts], env=ENV,
+    p = subprocess.Popen([PY, script, "--out", str(out), *opts], env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     ck = out / "checkpoints" / "step_00002" / "COMPLETE"
     t0 = time.time()
@@ -83,14 +93,24 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache):
     os.killpg(p.pid, signal.SIGKILL)                    # the run and its YADE workers, mid step 3
     p.wait()
     assert ck.exists()
-    r = subprocess.run([PY, str(ROOT / "demos" / "single_element.py"), "--resume", str(out)], env=ENV,
-                       capture_output=True, text=True, timeout=900)
+    r = subprocess.run([PY, script, "--resume", str(out)], env=ENV, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "resuming after step 2" in r.stdout
     # every response column to 1e-9; the reported correction norm (a diagnostic) differs in its 4th digit
     # after a resume although stresses and strains agree to all digits (see the README)
-    same(read_csv(tmp_path / "whole" / "response.csv"), read_csv(out / "response.csv"),
-         skip=("wall_seconds", "correction"))
+    a, b = read_csv(tmp_path / "whole" / "response.csv"), read_csv(out / "response.csv")
+    if demo == "cyclic_simple_shear":
+        # the control state survives: the same turning points, directions and steps.  A resumed RVE restarts
+        # from its file, which differs from the in-memory continuation at round-off (1e-14); the loose RVE
+        # near its turning points amplifies that (measured: 3e-8 relative one step after the restart, 2e-5
+        # four steps later), so the mechanical columns are compared to 1e-3 here, not 1e-9.
+        assert a["reversals"][-1] == 2 and len(a["step"]) > 4
+        for col in ("step", "direction", "reversals", "cycle"):
+            assert np.array_equal(a[col], b[col]), col
+        for col in ("shear_strain", "vertical_strain", "shear_stress", "normal_stress", "p", "void_ratio"):
+            assert np.allclose(a[col], b[col], rtol=1e-3, atol=1e-3 * np.abs(a[col]).max()), col
+        return
+    same(a, b, skip=("wall_seconds", "correction"))
 
 
 def test_resume_without_checkpoint_is_refused(tmp_path):
