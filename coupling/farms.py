@@ -179,6 +179,7 @@ class PersistentFarm:
         self.restarts = [0] * nw
         self.owner = {k: i % max(nw, 1) for i, k in enumerate(self.keys)}
         self.cost = {k: 1.0 for k in self.keys}
+        self.work = {k: 1.0 for k in self.keys}
         self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
                            migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0)
@@ -294,8 +295,9 @@ class PersistentFarm:
         stress = np.array([res[k][0] for k in self.keys]).reshape(-1, 3)
         tangent = np.array([res[k][1] for k in self.keys]).reshape(-1, 3, 3)
         info = {n: np.array([res[k][2][n] for k in self.keys]) for n in STEP_INFO_KEYS}
-        for k, s in zip(self.keys, info["dem_seconds"] + info["restore_seconds"]):
-            self.cost[k] = s
+        for k, s, n in zip(self.keys, info["dem_seconds"] + info["restore_seconds"], info["dem_steps"]):
+            self.cost[k] = s         # seconds: for the deadlines
+            self.work[k] = float(n)  # DEM steps: for the balance (deterministic, so runs repeat exactly)
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
         self.timing["restore_seconds"] += float(info["restore_seconds"].sum())
         self.timing["evaluate_seconds"] += time.perf_counter() - t0
@@ -314,21 +316,24 @@ class PersistentFarm:
         return {n: np.array([res[k][n] for k in self.keys]) for n in MICRO_KEYS}
 
     def _rebalance(self, threshold=1.1):
-        """Move RVEs so that the workers' summed DEM seconds are within ``threshold`` of each other."""
+        """Move RVEs so that the workers' summed DEM steps of the last evaluation are within ``threshold``
+        of each other.  Steps, not seconds: the same run then migrates the same RVEs at the same commits
+        (a migrated RVE restarts from its scene string, which differs from continuing it in memory at
+        round-off), so a run repeats exactly, whatever the machine's load."""
         nw = len(self.workers)
         if nw < 2:
             return
         load = np.zeros(nw)
         for k in self.keys:
-            load[self.owner[k]] += self.cost[k]
+            load[self.owner[k]] += self.work[k]
         if load.max() <= threshold * load.mean():
             return
         t0 = time.perf_counter()
         new_load, new_owner = np.zeros(nw), {}
-        for k in sorted(self.keys, key=lambda k: -self.cost[k]):  # longest processing time first
+        for k in sorted(self.keys, key=lambda k: (-self.work[k], k)):  # longest processing time first
             w = int(np.argmin(new_load))
             new_owner[k] = w
-            new_load[w] += self.cost[k]
+            new_load[w] += self.work[k]
         moves = {w: [k for k in self.keys if self.owner[k] == w and new_owner[k] != w] for w in range(nw)}
         exported = {}
         for part in self._all({w: {"cmd": "export", "gps": ks} for w, ks in moves.items() if ks},

@@ -162,3 +162,14 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
         # residual and correction are ratios of norms of nearly cancelling vectors: 1e-6
         tol = 1e-6 if col in ("residual", "correction") else 1e-8
         assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12), col
+
+
+def test_the_same_run_repeats_exactly(tmp_path, cache):
+    """RVE migrations between workers follow DEM step counts, not timings: a run repeats bit for bit."""
+    opts = ("--particles", 60, "--steps", 6, "--strain-per-step", 2e-3, "--no-reference", "--no-micro")
+    for name in ("a", "b"):
+        demo("single_element.py", tmp_path / name, *opts)
+    a, b = read_csv(tmp_path / "a" / "response.csv"), read_csv(tmp_path / "b" / "response.csv")
+    for col in a:
+        if col != "wall_seconds":
+            assert np.array_equal(a[col], b[col]), col
