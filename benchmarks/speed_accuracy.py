@@ -14,7 +14,8 @@ load step 1e-3, Eq. 5 tangent, persistent backend):
 * backend: yade-batch against persistent.
 
 Plus the quick biaxial demo's mesh (2 x 4, 100-disc RVEs) to 5 %: load step and Newton tolerance against
-its finest run (load step 1.25e-3, rtol 1e-3).
+its finest run (load step 6.25e-4, rtol 1e-2: tighter tolerances stall on the 100-disc RVEs' noise
+after the peak).  Rows are written as they come; ``--skip-batch`` keeps the batch row of the last CSV.
 
 Usage: scripts/py benchmarks/speed_accuracy.py [--skip-batch] [--skip-biaxial] [--plot-only]
 Writes benchmarks/results/speed_accuracy.csv and speed_accuracy.png.
@@ -43,7 +44,8 @@ KNOBS = {  # knob -> values (the default included)
     "backend": ["persistent", "batch"],
 }
 BIAXIAL_DEFAULT = {"step": 2.5e-3, "rtol": 1e-2}
-BIAXIAL_KNOBS = {"step": [5e-3, 2.5e-3, 1.25e-3], "rtol": [1e-1, 1e-2, 1e-3]}
+BIAXIAL_KNOBS = {"step": [5e-3, 2.5e-3, 1.25e-3], "rtol": [1e-1, 3e-2, 1e-2]}
+BIAXIAL_FINEST = {"step": 6.25e-4, "rtol": 1e-2}  # 100-disc RVEs stall near 5e-3 after the peak
 
 
 def single_element_options(s):
@@ -97,7 +99,14 @@ def main():
     if args.plot_only:
         return report(read_rows("speed_accuracy.csv"))
     from coupling.rve_files import prepared_rve
-    rows = []
+    carried = []
+    if args.skip_batch:
+        try:
+            carried = [dict(r, carried_from_earlier_run=1) for r in read_rows("speed_accuracy.csv")
+                       if r["knob"] == "backend" and r["value"] == "batch"]
+        except FileNotFoundError:
+            pass
+    rows = Rows(carried)
     with tempfile.TemporaryDirectory() as work:
         rve = prepared_rve(400, 1e5, 1)
         ref = yade_reference(rve, os.path.join(work, "ref"), "--test", "biaxial", "--axial-strain", STRAIN,
@@ -124,10 +133,10 @@ def main():
                 rows.append(dict(row, default=int(s == DEFAULT)))
         if not args.skip_biaxial:
             fine = ["--mesh", 2, 4, "--particles", 100, "--workers", 2]
-            steps = int(round(BIAXIAL_STRAIN / min(BIAXIAL_KNOBS["step"])))
+            steps = int(round(BIAXIAL_STRAIN / BIAXIAL_FINEST["step"]))
             _, finest, _, _ = run_demo("biaxial", os.path.join(work, "biaxial_finest"),
-                                       fine + ["--steps", steps, "--strain-per-step", min(BIAXIAL_KNOBS["step"]),
-                                               "--rtol", min(BIAXIAL_KNOBS["rtol"])])
+                                       fine + ["--steps", steps, "--strain-per-step", BIAXIAL_FINEST["step"],
+                                               "--rtol", BIAXIAL_FINEST["rtol"]])
             done = {}
             for knob, values in BIAXIAL_KNOBS.items():
                 for value in values:
@@ -139,8 +148,15 @@ def main():
                         done[key] = measure(f"biaxial_{knob}_{value}", knob, value, "biaxial", opts, finest, work,
                                             s == BIAXIAL_DEFAULT)
                     rows.append(dict(done[key], knob=knob, value=value, default=int(s == BIAXIAL_DEFAULT)))
-    write_rows("speed_accuracy.csv", rows)
-    report(rows)
+    report(list(rows))
+
+
+class Rows(list):
+    """Result rows, rewritten to benchmarks/results/speed_accuracy.csv after each one."""
+
+    def append(self, row):
+        super().append(row)
+        write_rows("speed_accuracy.csv", list(self))
 
 
 def report(rows):
