@@ -18,6 +18,7 @@ from coupling import run, compare  # noqa: E402
 from coupling.cavity import CavitySpecimen  # noqa: E402
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
+QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)
 PAPER = dict(mesh=[16, 16], particles=400, steps=100)
 
 
@@ -29,9 +30,10 @@ def main(argv=None):
     ap.add_argument("--element", default="S2", choices=["S2", "CG2"],
                     help="eight-node serendipity (2 x 2 Gauss points) or nine-node Lagrange (3 x 3)")
     ap.add_argument("--paper", action="store_true", help="16 x 16 elements of 400-disc RVEs, 100 steps")
+    ap.set_defaults(dem_strain_rate=QUICK_DEM_RATE)
     argv = sys.argv[1:] if argv is None else argv
     if "--paper" in argv:
-        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"])
+        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"], dem_strain_rate=1e-5)
     args = ap.parse_args(argv)
     run.validate(args)
     if not 0 < args.inflation < 0.05:
