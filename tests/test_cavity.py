@@ -100,3 +100,13 @@ def test_short_multiscale_cavity_run(tmp_path, cache):
     cell, point, times = paraview_fields(out / "fields.xdmf")
     assert {"deviatoric_strain", "void_ratio", "particle_rotation", "stress"} <= set(cell)
     assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize("opts,name", [(["--inflation", "0"], "--inflation"), (["--grading", "-2"], "--grading"),
+                                       (["--mesh", "3", "0"], "--mesh"), (["--steps", "0"], "--steps")])
+def test_bad_cavity_options_exit_2_naming_the_input(tmp_path, opts, name):
+    import subprocess
+    from conftest import ENV, PY
+    p = subprocess.run([PY, str(ROOT / "demos" / "cavity_inflation.py"), "--out", str(tmp_path / "o"), *opts],
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), p.stderr

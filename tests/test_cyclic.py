@@ -1,6 +1,7 @@
 """Cyclic simple shear (issue 8): stress-controlled reversals, constant-volume mean-stress decay,
 and the single-element run against the pure-DEM cyclic test of the same RVE."""
 import numpy as np
+import pytest
 
 from conftest import ROOT, run_py
 from coupling.run import read_csv
@@ -66,3 +67,14 @@ def test_single_element_cyclic_agrees_with_pure_dem(tmp_path, cache):
     assert dev["turning_points"] == 2 and dev["turning_strain"] < 2e-5  # the reference turns within a DEM step
     assert dev["tau_rms"] <= 1.5 * yard["tau_rms"] + 0.01, (dev, yard)
     assert dev["sn_rms"] <= 1.5 * yard["sn_rms"] + 0.01, (dev, yard)
+
+
+@pytest.mark.parametrize("opts,name", [(["--cycles", "0"], "--cycles"), (["--amplitude", "-3e4"], "--amplitude"),
+                                       (["--constant-volume", "--strain-amplitude", "0"], "--strain-amplitude"),
+                                       (["--mesh", "0", "2"], "--mesh")])
+def test_bad_cyclic_options_exit_2_naming_the_input(tmp_path, opts, name):
+    import subprocess
+    from conftest import ENV, PY
+    p = subprocess.run([PY, str(DEMO), "--out", str(tmp_path / "o"), *opts], capture_output=True, text=True,
+                       env=ENV, timeout=120)
+    assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), p.stderr
