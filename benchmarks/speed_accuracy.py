@@ -15,7 +15,8 @@ load step 1e-3, Eq. 5 tangent, persistent backend):
 
 Plus the quick biaxial demo's mesh (2 x 4, 100-disc RVEs) to 5 %: load step and Newton tolerance against
 its finest run (load step 6.25e-4, rtol 1e-2: tighter tolerances stall on the 100-disc RVEs' noise
-after the peak).  Rows are written as they come; ``--skip-batch`` keeps the batch row of the last CSV.
+after the peak).  Rows are written as they come; ``--skip-batch`` / ``--skip-biaxial`` keep those rows of
+the last CSV.
 
 Usage: scripts/py benchmarks/speed_accuracy.py [--skip-batch] [--skip-biaxial] [--plot-only]
 Writes benchmarks/results/speed_accuracy.csv and speed_accuracy.png.
@@ -100,12 +101,12 @@ def main():
         return report(read_rows("speed_accuracy.csv"))
     from coupling.rve_files import prepared_rve
     carried = []
-    if args.skip_batch:
-        try:
-            carried = [dict(r, carried_from_earlier_run=1) for r in read_rows("speed_accuracy.csv")
-                       if r["knob"] == "backend" and r["value"] == "batch"]
-        except FileNotFoundError:
-            pass
+    try:  # what this run skips is carried from the last CSV
+        carried = [dict(r, carried_from_earlier_run=1) for r in read_rows("speed_accuracy.csv")
+                   if (args.skip_batch and r["knob"] == "backend" and r["value"] == "batch")
+                   or (args.skip_biaxial and r["study"] == "biaxial")]
+    except FileNotFoundError:
+        pass
     rows = Rows(carried)
     with tempfile.TemporaryDirectory() as work:
         rve = prepared_rve(400, 1e5, 1)
