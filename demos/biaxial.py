@@ -12,7 +12,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from coupling import run, compare  # noqa: E402
 
-QUICK = dict(mesh=[2, 4], particles=100, steps=20, strain=2.5e-3, rtol=1e-2)
+QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)  # on the Pareto front (README)
 PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3)
 
 
