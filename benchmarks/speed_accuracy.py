@@ -13,12 +13,13 @@ load step 1e-3, Eq. 5 tangent, persistent backend):
   mean curve of the 800-disc seeds (representativeness); time = the multiscale run with that size;
 * backend: yade-batch against persistent.
 
-Plus the quick biaxial demo's mesh (2 x 4, 100-disc RVEs) to 5 %: load step and Newton tolerance against
+Plus the quick biaxial demo's mesh (2 x 4, 100-disc RVEs) to 5 %: load step and Newton tolerance (at the
+default step) against
 its finest run (load step 6.25e-4, rtol 1e-2: tighter tolerances stall on the 100-disc RVEs' noise
-after the peak).  Rows are written as they come; ``--skip-batch`` / ``--skip-biaxial`` keep those rows of
-the last CSV.
+after the peak).  Rows are written as they come; ``--skip-batch``, ``--skip-biaxial``, ``--skip-single`` keep those
+rows of the last CSV.
 
-Usage: scripts/py benchmarks/speed_accuracy.py [--skip-batch] [--skip-biaxial] [--plot-only]
+Usage: scripts/py benchmarks/speed_accuracy.py [--skip-batch] [--skip-biaxial] [--skip-single] [--plot-only]
 Writes benchmarks/results/speed_accuracy.csv and speed_accuracy.png.
 """
 import argparse
@@ -44,7 +45,7 @@ KNOBS = {  # knob -> values (the default included)
     "particles": [100, 200, 400, 800],
     "backend": ["persistent", "batch"],
 }
-BIAXIAL_DEFAULT = {"step": 2.5e-3, "rtol": 1e-2}
+BIAXIAL_DEFAULT = {"step": 1.25e-3, "rtol": 1e-2}  # demos/biaxial.py's quick default
 BIAXIAL_KNOBS = {"step": [5e-3, 2.5e-3, 1.25e-3], "rtol": [1e-1, 3e-2, 1e-2]}
 BIAXIAL_FINEST = {"step": 6.25e-4, "rtol": 1e-2}  # 100-disc RVEs stall near 5e-3 after the peak
 
@@ -95,6 +96,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--skip-batch", action="store_true")
     ap.add_argument("--skip-biaxial", action="store_true")
+    ap.add_argument("--skip-single", action="store_true", help="skip the single-element study")
     ap.add_argument("--plot-only", action="store_true")
     args = ap.parse_args()
     if args.plot_only:
@@ -104,34 +106,36 @@ def main():
     try:  # what this run skips is carried from the last CSV
         carried = [dict(r, carried_from_earlier_run=1) for r in read_rows("speed_accuracy.csv")
                    if (args.skip_batch and r["knob"] == "backend" and r["value"] == "batch")
-                   or (args.skip_biaxial and r["study"] == "biaxial")]
+                   or (args.skip_biaxial and r["study"] == "biaxial")
+                   or (args.skip_single and r["study"] == "single_element")]
     except FileNotFoundError:
         pass
     rows = Rows(carried)
     with tempfile.TemporaryDirectory() as work:
-        rve = prepared_rve(400, 1e5, 1)
-        ref = yade_reference(rve, os.path.join(work, "ref"), "--test", "biaxial", "--axial-strain", STRAIN,
-                             "--strain-per-step", 3e-6)
-        sizes = size_errors(work)
-        done = {}
-        for knob, values in KNOBS.items():
-            if knob == "backend" and args.skip_batch:
-                values = values[:1]
-            for value in values:
-                s = dict(DEFAULT, **{knob: value})
-                key = tuple(sorted(s.items()))
-                if key in done and knob != "particles":
-                    row = dict(done[key], knob=knob, value=value)
-                else:
-                    r = ref if s["particles"] == 400 else \
-                        yade_reference(prepared_rve(s["particles"], 1e5, 1), os.path.join(work, f"ref{value}"),
-                                       "--test", "biaxial", "--axial-strain", STRAIN, "--strain-per-step", 3e-6)
-                    row = measure(f"{knob}_{value}", knob, value, "single_element", single_element_options(s), r,
-                                  work, s == DEFAULT)
-                    done[key] = row
-                if knob == "particles":  # this knob's error is the RVE's representativeness
-                    row = dict(row, qp_rms_vs_own_dem=row["qp_rms"], qp_rms=sizes[value])
-                rows.append(dict(row, default=int(s == DEFAULT)))
+        if not args.skip_single:
+            rve = prepared_rve(400, 1e5, 1)
+            ref = yade_reference(rve, os.path.join(work, "ref"), "--test", "biaxial", "--axial-strain", STRAIN,
+                                 "--strain-per-step", 3e-6)
+            sizes = size_errors(work)
+            done = {}
+            for knob, values in KNOBS.items():
+                if knob == "backend" and args.skip_batch:
+                    values = values[:1]
+                for value in values:
+                    s = dict(DEFAULT, **{knob: value})
+                    key = tuple(sorted(s.items()))
+                    if key in done and knob != "particles":
+                        row = dict(done[key], knob=knob, value=value)
+                    else:
+                        r = ref if s["particles"] == 400 else \
+                            yade_reference(prepared_rve(s["particles"], 1e5, 1), os.path.join(work, f"ref{value}"),
+                                           "--test", "biaxial", "--axial-strain", STRAIN, "--strain-per-step", 3e-6)
+                        row = measure(f"{knob}_{value}", knob, value, "single_element", single_element_options(s), r,
+                                      work, s == DEFAULT)
+                        done[key] = row
+                    if knob == "particles":  # this knob's error is the RVE's representativeness
+                        row = dict(row, qp_rms_vs_own_dem=row["qp_rms"], qp_rms=sizes[value])
+                    rows.append(dict(row, default=int(s == DEFAULT)))
         if not args.skip_biaxial:
             fine = ["--mesh", 2, 4, "--particles", 100, "--workers", 2]
             steps = int(round(BIAXIAL_STRAIN / BIAXIAL_FINEST["step"]))
@@ -193,6 +197,15 @@ def report(rows):
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
         on_front = any(r["default"] for r in front)
+        print(f"\n{study}: | knob | value | q/p error (%) | volumetric (%) | wall (s) | s per step | evaluations "
+              "per step | s per evaluation | on the front |")
+        for r in mine:
+            mark = "yes" if any(r is f or (f["wall_seconds"], f["qp_rms"]) == (r["wall_seconds"], r["qp_rms"])
+                                for f in front) else ""
+            value = f"{r['value']:g}" if isinstance(r["value"], float) else r["value"]
+            print(f"| {r['knob']} | {value}{' (default)' if r['default'] else ''} | {100 * r['qp_rms']:.2f} | "
+                  f"{100 * r['ev_max']:.3f} | {r['wall_seconds']:.1f} | {r['seconds_per_step']:.2f} | "
+                  f"{r['evaluations_per_step']:.2f} | {r['seconds_per_evaluation']:.3f} | {mark} |")
         print(f"{study}: default {'is' if on_front else 'is NOT'} on the Pareto front of {len(unique)} settings; "
               f"front: " + "; ".join(f"{r['knob']}={r['value']} ({r['wall_seconds']:.1f} s, "
                                      f"{100 * r['qp_rms']:.2f} %)" for r in f))
