@@ -209,12 +209,10 @@ def report(rows):
         print(f"{study}: default {'is' if on_front else 'is NOT'} on the Pareto front of {len(unique)} settings; "
               f"front: " + "; ".join(f"{r['knob']}={r['value']} ({r['wall_seconds']:.1f} s, "
                                      f"{100 * r['qp_rms']:.2f} %)" for r in f))
-    fig.tight_layout()
+    from coupling.compare import save_figure
     from runner import RESULTS
-    path = os.path.join(RESULTS, "speed_accuracy.png")
-    fig.savefig(path + ".tmp.png", dpi=90)
-    os.replace(path + ".tmp.png", path)
-    print("wrote", path)
+    save_figure(fig, os.path.join(RESULTS, "speed_accuracy.png"), dpi=90)
+    print("wrote", os.path.join(RESULTS, "speed_accuracy.png"))
 
 
 if __name__ == "__main__":

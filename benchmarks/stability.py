@@ -149,12 +149,10 @@ def plot(runs, iters):
         ax.set_ylabel(f"RVE evaluations per load step (step {steps[len(steps) // 2]:g})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
-    fig.tight_layout()
+    from coupling.compare import save_figure
     from runner import RESULTS
-    path = os.path.join(RESULTS, "stability.png")
-    fig.savefig(path + ".tmp.png", dpi=85)
-    os.replace(path + ".tmp.png", path)
-    print("wrote", path)
+    save_figure(fig, os.path.join(RESULTS, "stability.png"), dpi=85)
+    print("wrote", os.path.join(RESULTS, "stability.png"))
 
 
 if __name__ == "__main__":

@@ -75,9 +75,15 @@ def plot(ms, ref, path, title):
         a.grid(alpha=0.3)
     ax[0].legend()
     fig.suptitle(title)
+    save_figure(fig, path)
+
+
+def save_figure(fig, path, dpi=110):
+    """Lay out, write atomically (temporary name, then rename) and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
     fig.tight_layout()
     tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     os.replace(tmp, path)
 
@@ -130,11 +136,7 @@ def plot_cyclic(ms, ref, path, title):
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 def cyclic_report(args, spec, title, reference=False):
@@ -198,9 +200,5 @@ def cavity_report(args, spec):
     ax.set_ylabel("differential cavity pressure p_c - p_0 (kPa)")
     ax.set_title(f"cavity inflation, {spec.nr} x {spec.nt} elements", fontsize=9)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = os.path.join(out, "response.png")
-    fig.savefig(path + ".tmp.png", dpi=110)
-    plt.close(fig)
-    os.replace(path + ".tmp.png", path)
+    save_figure(fig, os.path.join(out, "response.png"))
     return r

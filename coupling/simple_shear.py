@@ -30,11 +30,10 @@ moving in +x.
 from dataclasses import dataclass
 
 import numpy as np
-from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
 from .solver import Dirichlet, Platen, Pressure
-from .specimen import Specimen
+from .specimen import Specimen, rectangle_edges, rectangle_mesh
 
 
 @dataclass
@@ -58,15 +57,11 @@ class SimpleShearSpecimen(Specimen):
         self.p0, self.liquefied_at = None, None
 
     def mesh(self, comm):
-        return dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([self.width, self.height])],
-                                      [self.nx, self.ny], dmesh.CellType.quadrilateral)
+        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
 
     def boundaries(self):
-        w, h = self.width, self.height
-        tol = 1e-9 * max(w, h)
-        return {"left": lambda x: np.isclose(x[0], 0.0, atol=tol), "right": lambda x: np.isclose(x[0], w, atol=tol),
-                "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol), "top": lambda x: np.isclose(x[1], h, atol=tol),
-                "sides": lambda x: np.isclose(x[0], 0.0, atol=tol) | np.isclose(x[0], w, atol=tol)}
+        edges = rectangle_edges(self.width, self.height)
+        return dict(edges, sides=lambda x: edges["left"](x) | edges["right"](x))
 
     def dirichlet(self):
         h = self.height

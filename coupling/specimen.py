@@ -22,6 +22,19 @@ from dolfinx import mesh as dmesh
 from .solver import Dirichlet, Pressure
 
 
+def rectangle_mesh(comm, width, height, nx, ny):
+    """nx x ny quadrilaterals on [0, width] x [0, height] (m)."""
+    return dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([width, height])], [nx, ny],
+                                  dmesh.CellType.quadrilateral)
+
+
+def rectangle_edges(width, height):
+    """Markers of the four edges of [0, width] x [0, height]: left, right, bottom, top."""
+    tol = 1e-9 * max(width, height)
+    return {"left": lambda x: np.isclose(x[0], 0.0, atol=tol), "right": lambda x: np.isclose(x[0], width, atol=tol),
+            "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol), "top": lambda x: np.isclose(x[1], height, atol=tol)}
+
+
 class Specimen:
     """Defaults of the specimen interface: a fixed number of equal load steps, Q1 elements."""
     element = ("CG", 1)
@@ -69,20 +82,13 @@ class BiaxialSpecimen(Specimen):
     strain_per_step: float = 1e-3  # axial compression per load step (positive number)
 
     def mesh(self, comm):
-        return dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([self.width, self.height])],
-                                      [self.nx, self.ny], dmesh.CellType.quadrilateral)
+        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
 
     def boundaries(self):
-        w, h = self.width, self.height
-        tol = 1e-9 * max(w, h)
-        centre = w * np.round(self.nx / 2) / self.nx  # the bottom node nearest the centre
-        return {
-            "left": lambda x: np.isclose(x[0], 0.0, atol=tol),
-            "right": lambda x: np.isclose(x[0], w, atol=tol),
-            "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol),
-            "top": lambda x: np.isclose(x[1], h, atol=tol),
-            "point:bottom_centre": lambda x: np.isclose(x[1], 0.0, atol=tol) & np.isclose(x[0], centre, atol=tol),
-        }
+        tol = 1e-9 * max(self.width, self.height)
+        centre = self.width * np.round(self.nx / 2) / self.nx  # the bottom node nearest the centre
+        return dict(rectangle_edges(self.width, self.height), **{
+            "point:bottom_centre": lambda x: np.isclose(x[1], 0.0, atol=tol) & np.isclose(x[0], centre, atol=tol)})
 
     def dirichlet(self):
         return [Dirichlet("bottom", 1, 0.0), Dirichlet("point:bottom_centre", 0, 0.0),
