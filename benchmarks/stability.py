@@ -7,7 +7,7 @@ x step cutting (up to 4 halvings, or none), each at several load-step sizes:
   into softening), load steps 2.5e-3, 5e-3, 1e-2;
 * cyclic: constant-volume simple shear of loose 100-disc RVEs, 2 x 2 elements (a single element is
   fully prescribed in this test: no equilibrium iterations at all), shear strain amplitude 2 %, up to
-  3 cycles (the pure-DEM RVE liquefies in its third), shear steps 2e-3, 4e-3, 8e-3.
+  4 cycles (the pure-DEM RVE liquefies early in its fourth), shear steps 2e-3, 4e-3, 8e-3.
 
 Records for each run: outcome (finished, or the strain where it stopped without convergence), Newton
 evaluations per step, cuts, and every iteration's residual.  Newton tolerance 1e-2 (the quick demos').
@@ -39,7 +39,7 @@ TESTS = {
                     opts=["--mesh", 1, 2, "--particles", 100, "--rtol", 1e-2]),
     "cyclic": dict(demo="cyclic_simple_shear", strain=None, steps=[2e-3, 4e-3, 8e-3], column="shear_strain",
                    opts=["--mesh", 2, 2, "--particles", 100, "--rtol", 1e-2, "--constant-volume",
-                         "--strain-amplitude", 0.02, "--cycles", 3]),
+                         "--strain-amplitude", 0.02, "--cycles", 4]),
 }
 
 
