@@ -13,7 +13,8 @@ Records for each run: outcome (finished, or the strain where it stopped without 
 evaluations per step, cuts, and every iteration's residual.  Newton tolerance 1e-2 (the quick demos').
 
 Usage: scripts/py benchmarks/stability.py [--plot-only] [--only biaxial|cyclic]
-Writes benchmarks/results/stability.csv, stability_iterations.csv and stability.png.
+Writes benchmarks/results/stability.csv, stability_iterations.csv (one row per load step: strain,
+evaluations, cuts and the residual of every iteration, ';'-separated) and stability.png.
 """
 import argparse
 import os
@@ -94,12 +95,17 @@ def main():
                     print("  " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
                                            for k, v in row.items()), flush=True)
                     runs.append(row)
+                    history = {}  # load step -> residuals of its iterations (a failed step has no row)
+                    for k, _, res in residual_histories(log):
+                        history.setdefault(k, []).append(f"{res:.2e}")
+                    done_steps = {}
                     if resp is not None:
-                        for k, s, n, c in zip(resp["step"], resp[t["column"]], resp["iterations"], resp["cuts"]):
-                            iters.append(dict(test=test, method=label, step=step, load_step=int(k),
-                                              strain=float(s), evaluations=float(n), cuts=float(c)))
-                    for k, i, res in residual_histories(log):
-                        iters.append(dict(test=test, method=label, step=step, load_step=k, iteration=i, residual=res))
+                        done_steps = {int(k): (float(f"{s:.6g}"), float(n), float(c)) for k, s, n, c in
+                                      zip(resp["step"], resp[t["column"]], resp["iterations"], resp["cuts"])}
+                    for k in sorted(set(done_steps) | set(history)):
+                        s, n, c = done_steps.get(k, ("", "", ""))
+                        iters.append(dict(test=test, method=label, step=step, load_step=k, strain=s, evaluations=n,
+                                          cuts=c, residuals=";".join(history.get(k, []))))
     if args.only:  # keep the other test's rows from the last full run
         try:
             runs = [r for r in read_rows("stability.csv") if r["test"] != args.only] + runs
@@ -127,7 +133,8 @@ def plot(runs, iters):
         for r in mine:
             x, y = steps.index(r["step"]), methods.index(r["method"])
             ax.scatter(x, y, s=900, marker="s", color=colours.get(r["outcome"], "tab:grey"))
-            text = f"{100 * r['strain_reached']:.1f}%\n{r['evaluations_per_step']:.1f}/step"
+            reached = f"cycle {r['cycles_done']:.1f}" if test == "cyclic" else f"{100 * r['strain_reached']:.1f}%"
+            text = f"{reached}\n{r['evaluations_per_step']:.1f}/step"
             if test == "cyclic" and r.get("liquefied_cycle") == r.get("liquefied_cycle"):
                 text += f"\nliq. {r['liquefied_cycle']:.1f}"
             ax.text(x, y, text, ha="center", va="center", fontsize=6)
@@ -136,7 +143,8 @@ def plot(runs, iters):
         ax.set_xlim(-0.6, len(steps) - 0.4)
         ax.set_ylim(-0.6, len(methods) - 0.4)
         ax.set_xlabel("load step (strain)")
-        ax.set_title(f"{test}: green finished, red stopped (strain reached, evaluations per step)", fontsize=8)
+        ax.set_title(f"{test}: green finished, red stopped ({'cycle' if test == 'cyclic' else 'strain'} reached, "
+                     "evaluations per step)", fontsize=8)
         ax = axes[1][col]
         for method in methods:
             for step in steps:
