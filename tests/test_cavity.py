@@ -110,3 +110,17 @@ def test_bad_cavity_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "cavity_inflation.py"), "--out", str(tmp_path / "o"), *opts],
                        capture_output=True, text=True, env=ENV, timeout=120)
     assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), p.stderr
+
+
+def test_two_ranks_give_the_serial_cavity_response(tmp_path, cache):
+    """Nine-node geometry with serendipity dofs, partitioned over 2 MPI ranks: the serial response."""
+    from coupling.run import read_csv
+    opts = ("--mesh", 2, 2, "--particles", 60, "--steps", 2, "--inflation", 0.0004, "--workers", 1, "--no-micro")
+    for name, mpi in (("serial", 0), ("ranks2", 2)):
+        run_py(ROOT / "demos" / "cavity_inflation.py", "--out", tmp_path / name, *opts, mpi=mpi, timeout=900)
+    a, b = read_csv(tmp_path / "serial" / "response.csv"), read_csv(tmp_path / "ranks2" / "response.csv")
+    for col in ("cavity_pressure", "differential_pressure", "void_ratio", "coordination"):
+        assert np.allclose(a[col], b[col], rtol=1e-8, atol=1e-12), col
+    # the ring ratio divides small strain increments (one step minus the last): round-off of the partitioned
+    # gradients shows there at 1e-8 (measured 1.7e-8), so it is held to 1e-6
+    assert np.allclose(a["localisation_ratio"], b["localisation_ratio"], rtol=1e-6)
