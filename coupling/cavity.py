@@ -34,7 +34,6 @@ import numpy as np
 import ufl
 from dolfinx import fem, mesh as dmesh
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from .quadrature import strain_voigt
 from .solver import Dirichlet, Pressure
@@ -119,25 +118,15 @@ class CavitySpecimen(Specimen):
         return [Pressure("outer", self.pressure)]
 
     # -- measurements ------------------------------------------------------
-    def _forms(self, solver):
-        if not hasattr(self, "_work"):
-            msh = solver.msh
-            x = ufl.SpatialCoordinate(msh)
-            e_r = x / ufl.sqrt(ufl.dot(x, x))
-            one = fem.Constant(msh, PETSc.ScalarType(1.0))
-            tags = solver._facet_tags(["inner", "outer"])
-            ds = ufl.Measure("ds", domain=msh, subdomain_data=tags)
-            self._work = fem.form(ufl.inner(solver.q.stress, strain_voigt(e_r)) * solver.q.dx)
-            self._lengths = [fem.form(one * ds(solver._tag_of[w])) for w in ("inner", "outer")]
-        return self._work, self._lengths
-
     def response(self, solver):
         """Inflation (prescribed radial displacement of the cavity, m), cavity radius (m), cavity pressure
         p_c and p_c - p0 (Pa)."""
-        work, lengths = self._forms(solver)
-        total = lambda f: solver.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM)  # noqa: E731
-        w, l_in, l_out = total(work), total(lengths[0]), total(lengths[1])
-        p_c = (w + self.pressure * l_out) / l_in
+        if not hasattr(self, "_work"):  # int sigma : grad e_r dx, compiled once
+            x = ufl.SpatialCoordinate(solver.msh)
+            e_r = x / ufl.sqrt(ufl.dot(x, x))
+            self._work = fem.form(ufl.inner(solver.q.stress, strain_voigt(e_r)) * solver.q.dx)
+        w = solver.comm.allreduce(fem.assemble_scalar(self._work), op=MPI.SUM)
+        p_c = (w + self.pressure * solver.boundary_length("outer")) / solver.boundary_length("inner")
         u_c = solver.step_count * self.inflation / self.steps  # prescribed: whole steps only
         return dict(inflation=u_c, cavity_radius=self.r_in + u_c, cavity_pressure=p_c,
                     differential_pressure=p_c - self.pressure)

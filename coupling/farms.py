@@ -191,8 +191,13 @@ class PersistentFarm:
         self._all({w: self._load_request(w) for w in range(nw)}, "load")
 
     def _load_request(self, w, keys=None):
+        """Load worker w's RVEs (or ``keys``) from their last saved states."""
         keys = [k for k in self.keys if self.owner[k] == w] if keys is None else keys
-        return {"cmd": "load", "rves": {k: self.base[k] for k in keys}, "strain_per_step": self.strain_per_step,
+        return self._load_message({k: self.base[k] for k in keys})
+
+    def _load_message(self, rves):
+        """The worker request that loads ``rves`` {gp: path or scene string} with this farm's settings."""
+        return {"cmd": "load", "rves": rves, "strain_per_step": self.strain_per_step,
                 "relax_tol": self.relax_tol, "tangent": self.tangent}
 
     def _deadline(self, w, kind):
@@ -342,8 +347,7 @@ class PersistentFarm:
         loads = {w: {} for w in range(nw)}
         for k, s in exported.items():
             loads[new_owner[k]][k] = s
-        self._all({w: {"cmd": "load", "rves": r, "strain_per_step": self.strain_per_step,
-                       "relax_tol": self.relax_tol, "tangent": self.tangent} for w, r in loads.items() if r}, "migrate")
+        self._all({w: self._load_message(r) for w, r in loads.items() if r}, "migrate")
         self.owner = new_owner
         self.timing["migrate_seconds"] += time.perf_counter() - t0
 

@@ -124,12 +124,11 @@ class MultiscaleSolver:
             self.bcs.append(fem.dirichletbc(g, dofs, sub))
         # forms: residual = internal - external; Jacobian from the quadrature tangent
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
-        facet_tags = self._facet_tags([ld.where for ld in loads] + [pl.where for pl in platens])
-        ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
+        ds, tag_of = self.boundary_measure([ld.where for ld in loads] + [pl.where for pl in platens])
         n = ufl.FacetNormal(msh)
         ext = 0
         for ld in loads:
-            tag = self._tag_of[ld.where]
+            tag = tag_of[ld.where]
             t = -ld.value * n if isinstance(ld, Pressure) else ufl.as_vector(ld.value)
             ext += ufl.inner(t, v) * ds(tag)
         dx = self.q.dx
@@ -143,11 +142,9 @@ class MultiscaleSolver:
         tangent_dir = ufl.as_vector([n[1], -n[0]])
         penalty = 0
         for pl in platens:
-            tag = self._tag_of[pl.where]
+            tag = tag_of[pl.where]
             k = pl.stiffness if pl.stiffness is not None else 1e4 * self.modulus
-            length = self.comm.allreduce(fem.assemble_scalar(fem.form(
-                fem.Constant(msh, PETSc.ScalarType(1.0)) * ds(tag))), op=MPI.SUM)
-            k_form = fem.Constant(msh, PETSc.ScalarType(k * length))
+            k_form = fem.Constant(msh, PETSc.ScalarType(k * self.boundary_length(pl.where)))
             penalty += k_form * ufl.dot(ufl.grad(self.du[pl.component]), tangent_dir) * \
                 ufl.dot(ufl.grad(v[pl.component]), tangent_dir) * ds(tag)
         stiff = ufl.inner(ufl.dot(self.q.tangent, strain_voigt(w)), strain_voigt(v)) * dx
@@ -185,18 +182,19 @@ class MultiscaleSolver:
             return fem.locate_dofs_topological(sub, 0, self.vertices[where])
         return fem.locate_dofs_topological(sub, self.msh.topology.dim - 1, self.facets[where])
 
-    def _facet_tags(self, names):
-        self._tag_of = {}
-        idx, val = [], []
+    def boundary_measure(self, names):
+        """(ds, {name: subdomain id}): a facet measure over the named (non-overlapping) boundaries."""
+        tag_of, idx, val = {}, [], []
         for i, name in enumerate(dict.fromkeys(names), start=1):
-            self._tag_of[name] = i
+            tag_of[name] = i
             idx.append(self.facets[name])
             val.append(np.full(len(self.facets[name]), i, dtype=np.int32))
         if not idx:
             idx, val = [np.zeros(0, np.int32)], [np.zeros(0, np.int32)]
         idx, val = np.concatenate(idx), np.concatenate(val)
         order = np.argsort(idx)
-        return dmesh.meshtags(self.msh, self.msh.topology.dim - 1, idx[order].astype(np.int32), val[order])
+        tags = dmesh.meshtags(self.msh, self.msh.topology.dim - 1, idx[order].astype(np.int32), val[order])
+        return ufl.Measure("ds", domain=self.msh, subdomain_data=tags), tag_of
 
     def _geometry_to_dofs(self):
         """The Lagrange space of the geometry's degree and, for each geometry node, its block dof there.
@@ -256,10 +254,24 @@ class MultiscaleSolver:
             self._vnode = vnode
         return self._vnode
 
+    def _measure_of(self, key, make):
+        """Current value of the integral of 1 over ``make(one)`` (compiled once per key, summed over ranks)."""
+        if not hasattr(self, "_measures"):
+            self._measures = {}
+        if key not in self._measures:
+            self._measures[key] = fem.form(make(fem.Constant(self.msh, PETSc.ScalarType(1.0))))
+        return self.comm.allreduce(fem.assemble_scalar(self._measures[key]), op=MPI.SUM)
+
     def area(self):
         """Current area of the domain (m^2)."""
-        one = fem.form(fem.Constant(self.msh, PETSc.ScalarType(1.0)) * ufl.dx(domain=self.msh))
-        return self.comm.allreduce(fem.assemble_scalar(one), op=MPI.SUM)
+        return self._measure_of("area", lambda one: one * ufl.dx(domain=self.msh))
+
+    def boundary_length(self, where):
+        """Current length (m) of boundary ``where``."""
+        def make(one):
+            ds, tag_of = self.boundary_measure([where])
+            return one * ds(tag_of[where])
+        return self._measure_of(("length", where), make)
 
     # -- the Newton loop ----------------------------------------------------
     def _assemble_rhs(self):
@@ -289,7 +301,7 @@ class MultiscaleSolver:
         Jacobian gets the shortfall added on the diagonal, so that it stays invertible; healthy
         tangents are used as they are.  The residual, hence the converged solution, is unchanged.
         """
-        floor = self.options.tangent_floor * getattr(self, "modulus", 0.0)
+        floor = self.options.tangent_floor * self.modulus
         if floor > 0 and len(tangent):
             lowest = np.linalg.eigvalsh(0.5 * (tangent + np.swapaxes(tangent, 1, 2)))[:, 0]
             lift = np.maximum(floor - lowest, 0.0)
@@ -319,9 +331,9 @@ class MultiscaleSolver:
         history = []
         prev, omega = None, 1.0
         evals = 0
-        drive, prev_drive = self._drive(fraction), self._drive(self.frac_prev)
-        if self.drive_prev is not None:
-            prev_drive = self.drive_prev
+        drive = self._drive(fraction)
+        # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
+        prev_drive = self.drive_prev if self.drive_prev is not None else self._drive(self.frac_prev)
         scale = float(drive @ prev_drive / (prev_drive @ prev_drive)) if prev_drive @ prev_drive > 0 else 0.0
         if opt.predictor and self.du_prev is not None and scale != 0.0:
             # the previous step's increment, scaled by the ratio of the prescribed increments (negative

@@ -34,9 +34,8 @@ C = ufl.as_matrix(solver.farm.C.tolist())
 V = solver.V
 u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
 n = ufl.FacetNormal(solver.msh)
-tags = solver._facet_tags(["left", "right"])
-ds = ufl.Measure("ds", domain=solver.msh, subdomain_data=tags)
-L = sum(ufl.inner(-spec.pressure * n, v) * ds(solver._tag_of[w]) for w in ("left", "right"))
+ds, tag_of = solver.boundary_measure(["left", "right"])
+L = sum(ufl.inner(-spec.pressure * n, v) * ds(tag_of[w]) for w in ("left", "right"))
 ref = fem.petsc.LinearProblem(ufl.inner(ufl.dot(C, strain_voigt(u)), strain_voigt(v)) * solver.q.dx, L,
                               bcs=solver.bcs, petsc_options={"ksp_type": "preonly", "pc_type": "lu",
                                                              "pc_factor_mat_solver_type": "mumps"}).solve()
