@@ -1,12 +1,14 @@
 """Benchmark of the RVE farms on the P32 scenario, and the paper-scale time per load step.
 
 P32: biaxial, 2 x 4 Q1 elements (32 Gauss points) of the default 400-disc RVE, 100 kPa, 10 load steps
-of 1e-3 axial strain, with each backend (2 workers / 2 yade-batch jobs).  For each: wall time, Newton
+of 1e-3 axial strain, with each backend (2 workers / 2 yade-batch jobs; the persistent one with its
+trials forked, the default, and with scene-string restores).  For each: wall time, Newton
 iterations and the split of time (DEM stepping, RVE state restore, other farm overhead: process
 start-up, dispatch, state files and pipes; FEM assembly and solve); plus the DEM-only bound (summed DEM
 stepping time / workers).  Paper scale (--paper-steps K > 0): the 8 x 16 mesh (512 RVEs) for K steps.
 
-Usage: scripts/py benchmarks/farm.py [--backends persistent batch] [--steps 10] [--paper-steps 2]
+Usage: scripts/py benchmarks/farm.py [--backends persistent persistent-restore batch] [--steps 10]
+       [--paper-steps 2]
 Writes benchmarks/results/farm.csv and farm.png.
 """
 import argparse
@@ -51,7 +53,8 @@ def run_case(name, opts, work):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--backends", nargs="*", default=["persistent", "batch"])
+    ap.add_argument("--backends", nargs="*", default=["persistent", "persistent-restore", "batch"],
+                    help="persistent (trials by fork), persistent-restore (scene-string restores), batch")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--batch-steps", type=int, default=3, help="steps for the (slow) batch backend")
     ap.add_argument("--paper-steps", type=int, default=2)
@@ -65,8 +68,9 @@ def main():
     with tempfile.TemporaryDirectory() as work:
         for b in args.backends:
             steps = args.batch_steps if b == "batch" else args.steps
+            backend = ["--backend", "persistent", "--trials", "restore"] if b == "persistent-restore" else ["--backend", b]
             rows.append(run_case(f"P32-{b}", ["--mesh", "2", "4", "--particles", "400", "--steps", str(steps),
-                                              "--strain-per-step", "1e-3", "--backend", b, "--workers", "2"], work))
+                                              "--strain-per-step", "1e-3", *backend, "--workers", "2"], work))
         if args.paper_steps:
             rows.append(run_case("paper-persistent", ["--paper", "--steps", str(args.paper_steps), "--workers", "2"],
                                  work))

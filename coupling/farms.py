@@ -90,16 +90,41 @@ class ElasticFarm:
 MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
 
 
-class _Worker:
-    """One YADE worker process (``python -m yade_rve worker``) on unbuffered pipes, with its log."""
+TRIALS = ("fork", "restore")
 
-    def __init__(self, index, log_dir, restart=0):
+
+def process_tree(pid):
+    """``pid`` and all its descendants (from /proc), parents first."""
+    children = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d))
+    tree, todo = [], [pid]
+    while todo:
+        p = todo.pop(0)
+        tree.append(p)
+        todo += children.get(p, [])
+    return tree
+
+
+class _Worker:
+    """One YADE worker (``python -m yade_rve worker``) on unbuffered pipes, with its log.
+
+    With ``trials="fork"`` the worker is a small tree of processes under the one
+    started here (see :mod:`yade_rve.worker`); it is killed and measured as a tree."""
+
+    def __init__(self, index, log_dir, restart=0, trials="fork"):
         self.index = index
         self.log_path = os.path.join(log_dir, f"worker_{os.getpid()}_{index}_{restart}.log")
         self.log = open(self.log_path, "ab")
-        self.proc = subprocess.Popen([sys.executable, "-m", "yade_rve", "worker"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=self.log, env=worker_env(), cwd=ROOT,
-                                     bufsize=0)
+        self.proc = subprocess.Popen([sys.executable, "-m", "yade_rve", "worker", "--trials", trials],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log,
+                                     env=worker_env(), cwd=ROOT, bufsize=0)
 
     def send(self, req):
         exchange.send(self.proc.stdin, req)
@@ -108,14 +133,15 @@ class _Worker:
         return exchange.receive(self.proc.stdout, deadline)
 
     def rss_mb(self):
-        """Resident memory of the worker process (MB), 0 if unknown."""
-        try:
-            for line in open(f"/proc/{self.proc.pid}/status"):
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-        except OSError:
-            pass
-        return 0.0
+        """Resident memory (MB) of the worker's largest process (the one holding the RVEs), 0 if unknown."""
+        rss = [0.0]
+        for pid in process_tree(self.proc.pid):
+            try:
+                with open(f"/proc/{pid}/status") as f:
+                    rss += [int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS:")]
+            except OSError:
+                pass
+        return max(rss)
 
     def last_gp(self):
         """The Gauss point the worker last started to evaluate (from its log), or None."""
@@ -131,19 +157,26 @@ class _Worker:
         return (int(c), int(k))
 
     def stop(self, kill=False):
-        try:
-            if kill:
-                self.proc.kill()
-            else:
+        """Ask the worker to quit (or kill its whole process tree), wait for it, close its pipes and log."""
+        if not kill:
+            try:
                 exchange.send(self.proc.stdin, {"cmd": "quit"})
                 self.proc.stdin.close()
-        except (BrokenPipeError, OSError):
-            pass
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
+                self.proc.wait(timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
+                kill = True
+        if kill:
+            for pid in reversed(process_tree(self.proc.pid)):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
             self.proc.wait()
+        for f in (self.proc.stdin, self.proc.stdout):
+            try:
+                f.close()
+            except OSError:
+                pass
         self.log.close()
 
 
@@ -163,7 +196,10 @@ class PersistentFarm:
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5"):
+                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5", trials="fork"):
+        if trials not in TRIALS:
+            raise ValueError(f"trials must be one of {TRIALS}, got {trials!r}")
+        self.trials = trials
         self.gps = np.asarray(gps)
         self.tangent = tangent
         self.keys = [_gp_key(g) for g in self.gps]
@@ -175,7 +211,7 @@ class PersistentFarm:
         os.makedirs(log_dir, exist_ok=True)
         # PETSc's SIGPIPE handler would abort the run when a dead worker's pipe is written to
         signal.signal(signal.SIGPIPE, signal.SIG_IGN)
-        self.workers = [_Worker(w, log_dir) for w in range(nw)]
+        self.workers = [_Worker(w, log_dir, trials=trials) for w in range(nw)]
         self.restarts = [0] * nw
         self.owner = {k: i % max(nw, 1) for i, k in enumerate(self.keys)}
         self.cost = {k: 1.0 for k in self.keys}
@@ -268,7 +304,7 @@ class PersistentFarm:
         worker.stop(kill=True)
         self.restarts[w] += 1
         self.timing["restarts"] += 1
-        self.workers[w] = _Worker(w, self.log_dir, self.restarts[w])
+        self.workers[w] = _Worker(w, self.log_dir, self.restarts[w], self.trials)
         keys = [k for k in self.keys if self.owner[k] == w]
         if kind == "load":
             return  # the load request itself is resent
@@ -498,15 +534,17 @@ class BatchFarm:
         pass
 
 
-def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5"):
+def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5",
+              trials="fork"):
     """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps``.
 
-    ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend."""
+    ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend;
+    ``trials`` (persistent backend) is how iterations restart from the converged states."""
     if tangent != "eq5" and backend != "persistent":
         raise ValueError(f"tangent {tangent!r} needs the persistent backend, not {backend!r}")
     if backend == "persistent":
         return PersistentFarm(gps, rve_states, workers, strain_per_step, relax_tol,
-                              log_dir=os.path.join(work_dir, "logs"), tangent=tangent)
+                              log_dir=os.path.join(work_dir, "logs"), tangent=tangent, trials=trials)
     if backend == "batch":
         return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir)
     if backend == "elastic":

@@ -48,6 +48,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                     help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
     ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
+    ap.add_argument("--trials", default="fork", choices=["fork", "restore"],
+                    help="persistent backend: each evaluation in a fork of the worker holding the converged "
+                         "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=1e-2, help="relative displacement-correction tolerance")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
@@ -201,7 +204,7 @@ def run(specimen, args, title):
     def farm_factory(gps):
         states = checkpoint.state_files(resume[1], gps) if resume else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
-                         tangent=args.tangent)
+                         tangent=args.tangent, trials=args.trials)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration)

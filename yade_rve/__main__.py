@@ -58,7 +58,10 @@ def parser():
     mo.add_argument("--rve", required=True, help="RVE state .xml.bz2")
     mo.add_argument("--out", required=True, help="output folder")
     mo.add_argument("--name", default="rve", help="file name prefix")
-    sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
+    wk = sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
+    wk.add_argument("--trials", choices=["fork", "restore"], default="fork",
+                    help="how an iteration restarts from the converged states: a fork per evaluation "
+                         "(default) or scene-string restores in one process")
     return ap
 
 
@@ -104,7 +107,7 @@ def main(argv=None):
     args = parser().parse_args(argv)
     if args.cmd == "worker":
         from . import worker
-        return worker.serve()
+        return worker.serve(args.trials)
     if args.cmd == "prepare":
         if not args.out.endswith(".xml.bz2"):
             sys.exit(f"error: --out {args.out}: must end with .xml.bz2")

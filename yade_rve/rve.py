@@ -76,6 +76,27 @@ def _deform(dH, ns):
     return float(np.max(np.abs(applied - (inc - np.eye(3)))))
 
 
+def _is_scene_string(state):
+    """True for a scene string (``O.sceneToString()``), False for a file path."""
+    return isinstance(state, (bytes, bytearray)) or (
+        isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml")))
+
+
+_scratch = []
+
+
+def scene_string(path):
+    """The scene of a YADE file as a string, loaded in a scratch scene (the active one is untouched)."""
+    active = O.thisScene
+    if not _scratch:
+        _scratch.append(O.addScene())
+    O.switchToScene(_scratch[0])
+    O.load(str(path))
+    s = O.sceneToString()
+    O.switchToScene(active)
+    return s
+
+
 def _m3(a):
     return Matrix3(*[float(x) for x in np.asarray(a).ravel()])
 
@@ -91,29 +112,39 @@ class RVE:
     ``tangent``: "eq5" (the homogenised contact stiffness, Eq. 5; free) or
     "perturbation" (finite differences at the trial state with strain
     ``perturbation``; four more DEM runs per evaluation).
+    ``snapshots=False`` (own scene only) keeps no copy of the converged state:
+    commit() then costs nothing, and apply() may only be called while the scene
+    is still the converged state -- the persistent worker guarantees that by
+    running every evaluation in a fork of itself (:mod:`yade_rve.worker`).
     """
 
     def __init__(self, state, strain_per_step=1e-5, relax_tol=None, relax_max_steps=20000,
-                 own_scene=False, tangent="eq5", perturbation=1e-4):
+                 own_scene=False, tangent="eq5", perturbation=1e-4, snapshots=True):
         self._scene = None
         if own_scene:  # a scene of its own in this process, so trials of several RVEs coexist
             self._scene = O.addScene()
             O.switchToScene(self._scene)
         if strain_per_step <= 0:
             raise ValueError(f"strain_per_step must be positive, got {strain_per_step}")
-        if isinstance(state, (bytes, bytearray)) or (isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml"))):
+        if tangent not in TANGENTS:
+            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
+        self._snapshots = bool(snapshots) or not own_scene
+        if _is_scene_string(state):
             self._converged = state
+            if own_scene:
+                O.stringToScene(state)
         else:
             O.load(str(state))
-            self._converged = O.sceneToString()
+            self._converged = O.sceneToString() if self._snapshots else None
+        if not self._snapshots:
+            self._converged = None  # the scene itself is the converged state (see ``snapshots``)
         self.strain_per_step = float(strain_per_step)
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
-        if tangent not in TANGENTS:
-            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self.tangent, self.perturbation = tangent, float(perturbation)
         self._has_trial = False  # the scene holds a trial that commit() may keep
-        self._pristine = False   # own scene holds the converged state, unstepped: apply() needs no restore
+        # own scene holding the converged state, unstepped: apply() needs no restore
+        self._pristine = own_scene
 
     # -- the exchange -----------------------------------------------------
     def _activate(self):
@@ -134,7 +165,7 @@ class RVE:
         t0 = time.perf_counter()
         self._activate()
         if not self._pristine:
-            O.stringToScene(self._converged)
+            O.stringToScene(self._snapshot())
         self._pristine = False
         t1 = time.perf_counter()
         steps0 = O.iter
@@ -188,7 +219,7 @@ class RVE:
             raise RuntimeError("commit() without a trial: call apply() first")
         self._activate()
         micro = homogenise.micro_state()
-        self._converged = O.sceneToString()
+        self._converged = O.sceneToString() if self._snapshots else None
         self._has_trial = False
         # in its own scene, the committed trial is the converged state: the next apply() continues it in
         # memory instead of restoring it (a restored copy differs from it at round-off, ~1e-14)
@@ -201,26 +232,37 @@ class RVE:
         self._pristine = False
 
     # -- state ------------------------------------------------------------
+    def _snapshot(self):
+        if self._converged is None:
+            raise RuntimeError("this RVE keeps no copy of its converged state (snapshots=False) and its scene "
+                               "has been stepped since: evaluate in a fork of the process instead")
+        return self._converged
+
+    def _restore(self):
+        """Put the converged state into the (active) scene unless it is already there."""
+        self._activate()
+        if not self._pristine:
+            O.stringToScene(self._snapshot())
+        self._pristine = self._scene is not None
+
     @property
     def converged_state(self):
         """The converged scene as a string (for shipping or checkpointing)."""
-        return self._converged
+        if self._converged is not None:
+            return self._converged
+        self._restore()
+        return O.sceneToString()
 
     def save(self, path):
         """Write the converged state to ``path`` (format from its suffix, e.g. .xml.bz2)."""
         from .files import atomic_path
-        self._activate()
-        if not self._pristine:
-            O.stringToScene(self._converged)
-        self._pristine = self._scene is not None
+        self._restore()
         with atomic_path(path) as tmp:
             O.save(tmp)
 
     def current_stress(self):
         """Stress [sxx, syy, sxy] (Pa) of the converged state."""
-        self._activate()
-        O.stringToScene(self._converged)
-        self._pristine = self._scene is not None
+        self._restore()
         return homogenise.stress_and_tangent()[0]
 
     def perturbation_tangent(self, eps=1e-5):

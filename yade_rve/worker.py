@@ -1,10 +1,10 @@
 """Persistent RVE worker: one YADE process holding many RVEs in memory.
 
-Started by the coupling as ``python -m yade_rve worker``; it reads framed
-requests (:mod:`yade_rve.exchange`) from stdin and answers on the original
-stdout, which is moved to a private descriptor so that YADE's own printing
-goes to stderr (the worker's log).  Each RVE has a YADE scene of its own, so
-trials of all its RVEs stay in memory until commit.  Requests (dicts):
+Started by the coupling as ``python -m yade_rve worker [--trials fork|restore]``;
+it reads framed requests (:mod:`yade_rve.exchange`) from stdin and answers on the
+original stdout, which is moved to a private descriptor so that YADE's own
+printing goes to stderr (the worker's log).  Each RVE has a YADE scene of its
+own.  Requests (dicts):
 
 * ``{"cmd": "load", "rves": {gp: path_or_scene_string}, "strain_per_step": x, "relax_tol": y,
   "tangent": "eq5" | "perturbation"}``
@@ -15,34 +15,160 @@ trials of all its RVEs stay in memory until commit.  Requests (dicts):
 * ``{"cmd": "quit"}``
 
 Every answer is ``{"ok": True, "result": ...}`` or ``{"ok": False, "error": text}``.
+
+How a Newton iteration restarts every RVE from its converged state (procedure II):
+
+* ``--trials fork`` (default): the process holding the converged scenes never
+  steps them.  Each ``evaluate`` runs in a ``fork()`` of it, whose copy-on-write
+  memory starts from exactly the converged scenes; the next ``evaluate`` or a
+  ``revert`` discards that process, a ``commit`` makes it the holder (the old one
+  exits).  Restoring costs one fork per worker per iteration (~10 ms for 16
+  400-disc RVEs) instead of ~11 ms per RVE, and committing copies nothing.  The
+  process started by the coupling stays as a small anchor (child subreaper)
+  that reaps the chain, so its pid lives as long as the worker does.
+* ``--trials restore``: one process; each RVE keeps a scene-string copy of its
+  converged state (``O.sceneToString()`` at commit) and restores it before any
+  evaluation after the first.
 """
+import ctypes
 import os
 import sys
 import traceback
 
+PR_SET_CHILD_SUBREAPER = 36
 
-def serve():
+
+def _anchor():
+    """Fork the real worker and stay as its anchor: reap the process chain, exit with it.
+
+    Returns in the worker process only.  Returns False (no fork) where Linux's
+    child-subreaper is unavailable.
+    """
+    try:
+        if ctypes.CDLL(None, use_errno=True).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if os.fork() == 0:
+        return True
+    devnull = os.open(os.devnull, os.O_RDWR)  # the chain alone holds the pipes: EOF when it is gone
+    os.dup2(devnull, 0)
+    os.dup2(devnull, 1)
+    status = 0
+    while True:
+        try:
+            _, st = os.wait()
+        except ChildProcessError:
+            os._exit(status)
+        if os.WIFSIGNALED(st) or os.WEXITSTATUS(st) != 0:
+            status = 128 + os.WTERMSIG(st) if os.WIFSIGNALED(st) else os.WEXITSTATUS(st)
+
+
+class _Trial:
+    """The forked process that holds one evaluation's trial states, seen from its holder."""
+
+    def __init__(self, pid, orders, reports):
+        self.pid, self.orders, self.reports = pid, orders, reports
+
+    def answered(self):
+        """Wait until the trial process has sent its answer; False if it died first."""
+        return os.read(self.reports, 1) == b"R"
+
+    def take_over(self):
+        """Tell the trial process to commit and become the holder; True once it has taken over."""
+        try:
+            os.write(self.orders, b"C")
+            return os.read(self.reports, 1) == b"T"
+        except OSError:
+            return False
+
+    def discard(self):
+        try:
+            os.write(self.orders, b"X")
+        except OSError:
+            pass
+        os.close(self.orders)
+        os.close(self.reports)
+        os.waitpid(self.pid, 0)
+
+
+def _fork_trial():
+    """Fork; return (True, (orders_r, reports_w)) in the trial process, (False, _Trial) in the holder."""
+    orders_r, orders_w = os.pipe()
+    reports_r, reports_w = os.pipe()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        os.close(orders_w)
+        os.close(reports_r)
+        return True, (orders_r, reports_w)
+    os.close(orders_r)
+    os.close(reports_w)
+    return False, _Trial(pid, orders_w, reports_r)
+
+
+def _await_order(pipes):
+    """In the trial process, after answering: exit unless told to commit (then return)."""
+    orders_r, reports_w = pipes
+    os.write(reports_w, b"R")
+    if os.read(orders_r, 1) != b"C":
+        os._exit(0)
+    os.write(reports_w, b"T")
+    os.close(orders_r)
+    os.close(reports_w)
+
+
+def serve(trials="fork"):
+    """Answer requests until EOF or ``quit``; ``trials`` is "fork" or "restore" (see the module doc)."""
+    if trials not in ("fork", "restore"):
+        raise ValueError(f"trials must be 'fork' or 'restore', got {trials!r}")
+    if trials == "fork" and not _anchor():
+        trials = "restore"
+    fork = trials == "fork"
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed (YADE, warnings) goes to the log, not into the exchange
-    inp = os.fdopen(os.dup(0), "rb")
+    inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
     from . import exchange
-    from .rve import RVE
+    from .rve import RVE, scene_string
+    print(f"worker {os.getpid()}: trials by {trials}", file=sys.stderr, flush=True)
     rves = {}
+    trial = None  # fork: the process holding the current evaluation's trials
     while True:
         try:
             req = exchange.receive(inp)
         except EOFError:
             return 0
         cmd = req.get("cmd")
+        in_trial = None
+        if fork and trial is not None:
+            if cmd == "commit":
+                if trial.take_over():
+                    os._exit(0)  # the trial process now holds the converged states and answers
+                os._exit(1)      # it died: so does this worker, and the coupling recovers it
+            if cmd != "save":
+                trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
+                trial = None
+        if fork and cmd == "evaluate":
+            child, in_trial = _fork_trial()
+            if not child:
+                trial = in_trial
+                if not trial.answered():
+                    os._exit(1)  # the evaluation died (killed, crashed): the coupling sees this worker die
+                continue
         try:
             if cmd == "quit":
                 exchange.send(out, {"ok": True, "result": None})
                 return 0
             if cmd == "load":
+                strings = {}
                 for gp, state in req["rves"].items():
+                    if isinstance(state, str) and state.endswith((".bz2", ".gz", ".xml")):
+                        if state not in strings:  # identical RVEs are read from their file once
+                            strings[state] = scene_string(state)
+                        state = strings[state]
                     rves[gp] = RVE(state, strain_per_step=req["strain_per_step"],
                                    relax_tol=req.get("relax_tol"), own_scene=True,
-                                   tangent=req.get("tangent", "eq5"))
+                                   tangent=req.get("tangent", "eq5"), snapshots=not fork)
                 result = sorted(rves)
             elif cmd == "evaluate":
                 result = {}
@@ -59,8 +185,9 @@ def serve():
             elif cmd == "commit":
                 result = {gp: r.commit() for gp, r in rves.items()}
             elif cmd == "revert":
-                for r in rves.values():
-                    r.revert()
+                if not fork:
+                    for r in rves.values():
+                        r.revert()
                 result = None
             elif cmd == "save":
                 for gp, path in req["paths"].items():
@@ -70,8 +197,23 @@ def serve():
                 result = {gp: rves.pop(gp).converged_state for gp in req["gps"]}
             else:
                 raise ValueError(f"unknown request {cmd!r}")
-            exchange.send(out, {"ok": True, "result": result})
+            answer = {"ok": True, "result": result}
         except Exception as e:  # reported to the coupling, which decides what to do
+            traceback.print_exc(file=sys.stderr)
+            answer = {"ok": False, "error": f"{type(e).__name__}: {e}"}
+        if in_trial is None:
+            exchange.send(out, answer)
+            continue
+        try:  # in the trial process: answer, then wait to be discarded or to take over
+            exchange.send(out, answer)
+            _await_order(in_trial)
+        except BaseException:
+            os._exit(1)
+        cmd = "commit"
+        try:
+            result = {gp: r.commit() for gp, r in rves.items()}
+            exchange.send(out, {"ok": True, "result": result})
+        except Exception as e:
             traceback.print_exc(file=sys.stderr)
             exchange.send(out, {"ok": False, "error": f"{type(e).__name__}: {e}"})
 
