@@ -143,6 +143,7 @@ class RVE:
         self.relax_max_steps = int(relax_max_steps)
         self.tangent, self.perturbation = tangent, float(perturbation)
         self._has_trial = False  # the scene holds a trial that commit() may keep
+        self._micro = None       # the trial's micro state, once computed
         # own scene holding the converged state, unstepped: apply() needs no restore
         self._pristine = own_scene
 
@@ -182,7 +183,7 @@ class RVE:
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
-        self._has_trial = True
+        self._has_trial, self._micro = True, None
         return stress, tangent, info
 
     def _trial_tangent(self):
@@ -217,18 +218,27 @@ class RVE:
         """Make the last trial the converged state; return its micro state (dict of floats)."""
         if not self._has_trial:
             raise RuntimeError("commit() without a trial: call apply() first")
+        micro = self.trial_micro()
         self._activate()
-        micro = homogenise.micro_state()
         self._converged = O.sceneToString() if self._snapshots else None
-        self._has_trial = False
+        self._has_trial, self._micro = False, None
         # in its own scene, the committed trial is the converged state: the next apply() continues it in
         # memory instead of restoring it (a restored copy differs from it at round-off, ~1e-14)
         self._pristine = self._scene is not None
         return micro
 
+    def trial_micro(self):
+        """Micro state (dict of floats, see :func:`homogenise.micro_state`) of the last trial, computed once."""
+        if not self._has_trial:
+            raise RuntimeError("no trial: call apply() first")
+        if self._micro is None:
+            self._activate()
+            self._micro = homogenise.micro_state()
+        return self._micro
+
     def revert(self):
         """Discard the trial; the next apply() starts from the converged state again."""
-        self._has_trial = False
+        self._has_trial, self._micro = False, None
         self._pristine = False
 
     # -- state ------------------------------------------------------------

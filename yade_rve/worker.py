@@ -21,8 +21,8 @@ How a Newton iteration restarts every RVE from its converged state (procedure II
 * ``--trials fork`` (default): the process holding the converged scenes never
   steps them.  Each ``evaluate`` runs in a ``fork()`` of it, whose copy-on-write
   memory starts from exactly the converged scenes; the next ``evaluate`` or a
-  ``revert`` discards that process, a ``commit`` makes it the holder (the old one
-  exits).  Restoring costs one fork per worker per iteration (~10 ms for 16
+  ``revert`` discards that process (SIGKILL), a ``commit`` makes it the holder
+  (the old one exits); while it waits, it computes its trials' micro states.  Restoring costs one fork per worker per iteration (~10 ms for 16
   400-disc RVEs) instead of ~11 ms per RVE, and committing copies nothing.  The
   process started by the coupling stays as a small anchor (child subreaper)
   that reaps the chain, so its pid lives as long as the worker does.
@@ -32,6 +32,7 @@ How a Newton iteration restarts every RVE from its converged state (procedure II
 """
 import ctypes
 import os
+import signal
 import sys
 import traceback
 
@@ -83,8 +84,8 @@ class _Trial:
             return False
 
     def discard(self):
-        try:
-            os.write(self.orders, b"X")
+        try:  # at once: it may still be computing its speculative micro states
+            os.kill(self.pid, signal.SIGKILL)
         except OSError:
             pass
         os.close(self.orders)
@@ -107,10 +108,15 @@ def _fork_trial():
     return False, _Trial(pid, orders_w, reports_r)
 
 
-def _await_order(pipes):
-    """In the trial process, after answering: exit unless told to commit (then return)."""
+def _await_order(pipes, rves):
+    """In the trial process, after answering: exit unless told to commit (then return).
+
+    While the coupling assembles, solves and the other workers finish, the trials'
+    micro states are computed ahead (a commit then only sends them)."""
     orders_r, reports_w = pipes
     os.write(reports_w, b"R")
+    for r in rves:
+        r.trial_micro()
     if os.read(orders_r, 1) != b"C":
         os._exit(0)
     os.write(reports_w, b"T")
@@ -206,7 +212,7 @@ def serve(trials="fork"):
             continue
         try:  # in the trial process: answer, then wait to be discarded or to take over
             exchange.send(out, answer)
-            _await_order(in_trial)
+            _await_order(in_trial, [rves[gp] for gp in req["dH"]] if answer["ok"] else [])
         except BaseException:
             os._exit(1)
         cmd = "commit"
