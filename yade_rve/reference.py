@@ -81,7 +81,11 @@ class MixedControl:
 
 
 def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100, servo_gain=10):
-    """Biaxial compression: eyy strain-controlled to -|axial_strain|, sxx held at -pressure."""
+    """Biaxial compression: eyy strain-controlled to -|axial_strain|, sxx held at -pressure, sxy at 0.
+
+    The shear stress is servoed to zero through the simple shear Fxy, as in a sample between
+    smooth platens with pressure on its sides (the single FEM element): a packing that
+    develops shear stress is free to shear, instead of being held at gamma = 0."""
     O.load(str(rve_path))
     ctl = MixedControl(strain_per_step, gain=servo_gain)
     target = -abs(axial_strain)
@@ -89,7 +93,7 @@ def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100
     every = abs(target) / rows
     nxt = every
     while ctl.strains()[1] > target:
-        ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -pressure})
+        ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -pressure, (0, 1): 0.0})
         if -ctl.strains()[1] >= nxt - 1e-12:
             out.append(ctl.row())
             nxt += every
