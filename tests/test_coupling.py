@@ -88,15 +88,18 @@ def test_fields_xdmf_reads_back_as_cell_data(short_run):
 
 
 def test_batch_backend_matches_persistent(tmp_path, cache):
+    """yade-batch jobs, persistent workers forking their trials (default) and restoring scene strings agree."""
     runs = {}
-    for backend in ("persistent", "batch"):
-        demo("single_element.py", tmp_path / backend, "--particles", "60", "--steps", "2", "--strain-per-step",
-             "2e-3", "--backend", backend, "--no-reference", "--checkpoint-every", "0")
-        runs[backend] = read_csv(tmp_path / backend / "response.csv")
-    a, b = runs["persistent"], runs["batch"]
-    for col in a:
-        if col != "wall_seconds":
-            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12, equal_nan=True), col
+    for name, opts in (("fork", []), ("batch", ["--backend", "batch"]), ("restore", ["--trials", "restore"])):
+        demo("single_element.py", tmp_path / name, "--particles", "60", "--steps", "2", "--strain-per-step",
+             "2e-3", "--no-reference", "--checkpoint-every", "0", *opts)
+        runs[name] = read_csv(tmp_path / name / "response.csv")
+    a = runs["fork"]
+    assert a["iterations"][1:].min() >= 2  # every step restarted its RVEs from the converged states
+    for other in ("batch", "restore"):
+        for col in a:
+            if col != "wall_seconds":
+                assert np.allclose(a[col], runs[other][col], rtol=1e-9, atol=1e-12, equal_nan=True), (other, col)
 
 
 def test_single_element_matches_pure_dem(tmp_path, cache):
