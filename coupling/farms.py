@@ -88,6 +88,7 @@ class ElasticFarm:
 
 
 MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
+FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
 
 
 TRIALS = ("fork", "restore")
@@ -237,10 +238,13 @@ class PersistentFarm:
                 "relax_tol": self.relax_tol, "tangent": self.tangent}
 
     def _deadline(self, w, kind):
-        """Time allowed for worker w's answer: a base plus 5 x its RVEs' last measured cost."""
+        """Time allowed for worker w's answer: a base plus 5 x its RVEs' last measured cost, plus, for
+        requests that read or write .xml.bz2 files, FILE_SECONDS per RVE (and YADE's start-up for a load)."""
         mine = [self.cost[k] for k in self.keys if self.owner[k] == w]
         per = 0.5 if kind == "load" else 1.0
-        return time.monotonic() + self.base_timeout + 5 * per * sum(mine) + (60 if kind == "load" else 0)
+        files = FILE_SECONDS * len(mine) if kind in ("load", "save") else 0.0
+        return (time.monotonic() + self.base_timeout + 5 * per * sum(mine) + files
+                + (60 if kind == "load" else 0))
 
     def _all(self, requests, kind):
         """Send each worker its request, gather the answers (workers run concurrently), recover faults."""

@@ -275,6 +275,7 @@ def run(specimen, args, title):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
                 checkpoint_seconds += time.perf_counter() - tc
+                log(f"  checkpoint of step {k}: {n_gp} RVE states in {time.perf_counter() - tc:.1f} s", flush=True)
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
