@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from yade_rve import exchange
-from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
+from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS, TRIALS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BACKENDS = ("persistent", "batch", "elastic")
@@ -89,9 +89,6 @@ class ElasticFarm:
 
 MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
-
-
-TRIALS = ("fork", "restore")
 
 
 def process_tree(pid):

@@ -24,7 +24,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from .farms import BACKENDS, FarmError, make_farm
+from .farms import BACKENDS, TRIALS, FarmError, make_farm
 from yade_rve.files import atomic_write_text
 from .solver import MultiscaleSolver, NewtonOptions, NonConvergence
 
@@ -48,7 +48,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                     help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
     ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
-    ap.add_argument("--trials", default="fork", choices=["fork", "restore"],
+    ap.add_argument("--trials", default="fork", choices=TRIALS,
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
                          "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")

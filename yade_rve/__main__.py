@@ -59,7 +59,8 @@ def parser():
     mo.add_argument("--out", required=True, help="output folder")
     mo.add_argument("--name", default="rve", help="file name prefix")
     wk = sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
-    wk.add_argument("--trials", choices=["fork", "restore"], default="fork",
+    from .exchange import TRIALS
+    wk.add_argument("--trials", choices=TRIALS, default="fork",
                     help="how an iteration restarts from the converged states: a fork per evaluation "
                          "(default) or scene-string restores in one process")
     return ap

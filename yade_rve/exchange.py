@@ -19,6 +19,7 @@ framed by an 8-byte little-endian length, on pipes (never sockets).
 import pickle
 import struct
 
+TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "restore_seconds", "relax_steps", "unbalanced", "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
               "rotation", "sliding", "unbalanced")

@@ -76,7 +76,7 @@ def _deform(dH, ns):
     return float(np.max(np.abs(applied - (inc - np.eye(3)))))
 
 
-def _is_scene_string(state):
+def is_scene_string(state):
     """True for a scene string (``O.sceneToString()``), False for a file path."""
     return isinstance(state, (bytes, bytearray)) or (
         isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml")))
@@ -129,15 +129,14 @@ class RVE:
         if tangent not in TANGENTS:
             raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self._snapshots = bool(snapshots) or not own_scene
-        if _is_scene_string(state):
-            self._converged = state
+        if is_scene_string(state):
             if own_scene:
                 O.stringToScene(state)
         else:
             O.load(str(state))
-            self._converged = O.sceneToString() if self._snapshots else None
-        if not self._snapshots:
-            self._converged = None  # the scene itself is the converged state (see ``snapshots``)
+            state = O.sceneToString() if self._snapshots else None
+        # without snapshots the scene itself is the converged state (see ``snapshots``)
+        self._converged = state if self._snapshots else None
         self.strain_per_step = float(strain_per_step)
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
@@ -164,9 +163,7 @@ class RVE:
         if not np.all(np.isfinite(dH)):
             raise ValueError(f"non-finite deformation increment {dH.tolist()}")
         t0 = time.perf_counter()
-        self._activate()
-        if not self._pristine:
-            O.stringToScene(self._snapshot())
+        self._restore()
         self._pristine = False
         t1 = time.perf_counter()
         steps0 = O.iter

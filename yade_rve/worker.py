@@ -125,50 +125,28 @@ def _await_order(pipes, rves):
 
 
 def serve(trials="fork"):
-    """Answer requests until EOF or ``quit``; ``trials`` is "fork" or "restore" (see the module doc)."""
-    if trials not in ("fork", "restore"):
-        raise ValueError(f"trials must be 'fork' or 'restore', got {trials!r}")
+    """Answer requests until EOF or ``quit``; ``trials`` is one of exchange.TRIALS (see the module doc)."""
+    from . import exchange
+    if trials not in exchange.TRIALS:
+        raise ValueError(f"trials must be one of {exchange.TRIALS}, got {trials!r}")
     if trials == "fork" and not _anchor():
         trials = "restore"
     fork = trials == "fork"
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed (YADE, warnings) goes to the log, not into the exchange
     inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
-    from . import exchange
-    from .rve import RVE, scene_string
+    from .rve import RVE, is_scene_string, scene_string
     print(f"worker {os.getpid()}: trials by {trials}", file=sys.stderr, flush=True)
     rves = {}
-    trial = None  # fork: the process holding the current evaluation's trials
-    while True:
-        try:
-            req = exchange.receive(inp)
-        except EOFError:
-            return 0
+
+    def answer(req):
+        """Carry out one request (other than quit) on ``rves``; the answer to send."""
         cmd = req.get("cmd")
-        in_trial = None
-        if fork and trial is not None:
-            if cmd == "commit":
-                if trial.take_over():
-                    os._exit(0)  # the trial process now holds the converged states and answers
-                os._exit(1)      # it died: so does this worker, and the coupling recovers it
-            if cmd != "save":
-                trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
-                trial = None
-        if fork and cmd == "evaluate":
-            child, in_trial = _fork_trial()
-            if not child:
-                trial = in_trial
-                if not trial.answered():
-                    os._exit(1)  # the evaluation died (killed, crashed): the coupling sees this worker die
-                continue
         try:
-            if cmd == "quit":
-                exchange.send(out, {"ok": True, "result": None})
-                return 0
             if cmd == "load":
                 strings = {}
                 for gp, state in req["rves"].items():
-                    if isinstance(state, str) and state.endswith((".bz2", ".gz", ".xml")):
+                    if not is_scene_string(state):
                         if state not in strings:  # identical RVEs are read from their file once
                             strings[state] = scene_string(state)
                         state = strings[state]
@@ -203,25 +181,45 @@ def serve(trials="fork"):
                 result = {gp: rves.pop(gp).converged_state for gp in req["gps"]}
             else:
                 raise ValueError(f"unknown request {cmd!r}")
-            answer = {"ok": True, "result": result}
+            return {"ok": True, "result": result}
         except Exception as e:  # reported to the coupling, which decides what to do
             traceback.print_exc(file=sys.stderr)
-            answer = {"ok": False, "error": f"{type(e).__name__}: {e}"}
-        if in_trial is None:
-            exchange.send(out, answer)
+            return {"ok": False, "error": f"{type(e).__name__}: {e}"}
+
+    trial = None  # fork: the process holding the current evaluation's trials
+    while True:
+        try:
+            req = exchange.receive(inp)
+        except EOFError:
+            return 0
+        cmd = req.get("cmd")
+        if fork and trial is not None:
+            if cmd == "commit":
+                if trial.take_over():
+                    os._exit(0)  # the trial process now holds the converged states and answers
+                os._exit(1)      # it died: so does this worker, and the coupling recovers it
+            if cmd != "save":
+                trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
+                trial = None
+        if cmd == "quit":
+            exchange.send(out, {"ok": True, "result": None})
+            return 0
+        if not (fork and cmd == "evaluate"):
+            exchange.send(out, answer(req))
+            continue
+        child, pipes = _fork_trial()
+        if not child:
+            trial = pipes
+            if not trial.answered():
+                os._exit(1)  # the evaluation died (killed, crashed): the coupling sees this worker die
             continue
         try:  # in the trial process: answer, then wait to be discarded or to take over
-            exchange.send(out, answer)
-            _await_order(in_trial, [rves[gp] for gp in req["dH"]] if answer["ok"] else [])
+            ans = answer(req)
+            exchange.send(out, ans)
+            _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
         except BaseException:
             os._exit(1)
-        cmd = "commit"
-        try:
-            result = {gp: r.commit() for gp, r in rves.items()}
-            exchange.send(out, {"ok": True, "result": result})
-        except Exception as e:
-            traceback.print_exc(file=sys.stderr)
-            exchange.send(out, {"ok": False, "error": f"{type(e).__name__}: {e}"})
+        exchange.send(out, answer({"cmd": "commit"}))  # now the holder: the loop reads on
 
 
 if __name__ == "__main__":
