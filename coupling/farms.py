@@ -216,7 +216,8 @@ class PersistentFarm:
         self.work = {k: 1.0 for k in self.keys}
         self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
-                           migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0)
+                           migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0,
+                           slowest_worker_seconds=0.0)
         states = rve_states if isinstance(rve_states, dict) else {k: str(rve_states) for k in self.keys}
         self.base = {k: states[k] for k in self.keys}   # last saved state file of each RVE
         self.history = []                               # committed increments since then: [{gp: dH}]
@@ -337,10 +338,13 @@ class PersistentFarm:
         stress = np.array([res[k][0] for k in self.keys]).reshape(-1, 3)
         tangent = np.array([res[k][1] for k in self.keys]).reshape(-1, 3, 3)
         info = {n: np.array([res[k][2][n] for k in self.keys]) for n in STEP_INFO_KEYS}
+        per_worker = np.zeros(len(self.workers))
         for k, s, n in zip(self.keys, info["dem_seconds"] + info["restore_seconds"], info["dem_steps"]):
             self.cost[k] = s         # seconds: for the deadlines
             self.work[k] = float(n)  # DEM steps: for the balance (deterministic, so runs repeat exactly)
+            per_worker[self.owner[k]] += s
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
+        self.timing["slowest_worker_seconds"] += float(per_worker.max(initial=0.0))  # its DEM + restores
         self.timing["restore_seconds"] += float(info["restore_seconds"].sum())
         self.timing["evaluate_seconds"] += time.perf_counter() - t0
         return stress, tangent, info

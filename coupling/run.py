@@ -237,8 +237,7 @@ def run(specimen, args, title):
         acc_dev = np.zeros(solver.q.n)
         prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
         rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
-                     wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation",
-                                                                    "sliding")})]
+                     wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
         specimen.accepted(solver, rows[0], acc_dev)
         micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
@@ -261,7 +260,7 @@ def run(specimen, args, title):
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
                        correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
-            for key in ("void_ratio", "coordination", "rotation", "sliding"):
+            for key in ("void_ratio", "coordination", "rotation"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
             specimen.accepted(solver, row, acc_dev)
             rows.append(row)

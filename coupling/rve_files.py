@@ -34,10 +34,13 @@ def yade_rve(*args, log=None):
 
 
 def prepared_rve(particles, pressure, seed=1, loose=False):
-    """Path of a prepared RVE with these parameters, preparing it once into the cache."""
+    """Path of a prepared RVE with these parameters, preparing it once into the cache.
+
+    Preparing also writes the file's fast-loading copy (``.scene``, see ``yade_rve.rve.scene_string``);
+    a cache entry without one is prepared again (a seed always gives the same file)."""
     kind = "loose" if loose else "dense"
     path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
-    if not os.path.exists(path):
+    if not (os.path.exists(path) and os.path.exists(path[: -len(".xml.bz2")] + ".scene")):
         yade_rve("prepare", "--particles", particles, "--pressure", pressure, "--seed", seed,
                  *(["--loose"] if loose else []), "--out", path)
     return path

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import PY, ROOT, run_py
+from yade_rve.exchange import MICRO_KEYS
 
 
 @pytest.fixture(scope="module")
@@ -28,6 +29,10 @@ def test_prepared_packing_is_isotropic_at_target(checks):
 
 def test_same_seed_gives_same_file(checks):
     assert checks[0]["same_seed_same_file"]
+
+
+def test_fast_copy_is_the_same_scene_and_checked(checks):
+    assert checks[0]["fast_copy_same_bytes"] and checks[0]["stale_fast_copy_ignored"]
 
 
 def test_eq4_stress_equals_yade(checks):
@@ -67,7 +72,8 @@ def test_commit_and_revert(checks):
     r, _ = checks
     assert r["revert_keeps"] and r["commit_moves"]
     m = r["micro"]
-    assert 0.1 < m["void_ratio"] < 0.4 and m["coordination"] > 2 and 0 <= m["sliding"] <= 1
+    assert set(m) == set(MICRO_KEYS)
+    assert 0.1 < m["void_ratio"] < 0.4 and m["coordination"] > 2 and 0 <= r["sliding"] <= 1
     assert abs(m["fabric_xx"] + m["fabric_yy"] - 1) < 1e-9
 
 
@@ -80,6 +86,21 @@ def test_saved_state_steps_the_same_in_another_process(checks):
     out = run_py("-c", code)
     other = np.array(json.loads(out.split("RESULT")[-1]))
     assert np.abs(other - np.array(r["in_memory_next"])).max() <= 1e-9 * np.abs(other).max()
+
+
+def test_micro_output_of_a_state(checks, tmp_path):
+    """``yade_rve micro``: force-chain VTK, rose diagram and micro descriptors of a saved state."""
+    r, work = checks
+    out = run_py("-m", "yade_rve", "micro", "--rve", work / "committed.xml.bz2", "--out", tmp_path, "--name", "gp")
+    told = json.loads(out.strip().splitlines()[-1])
+    rose = list(csv.DictReader(open(tmp_path / "gp_rose.csv")))
+    assert len(rose) == 18 and sum(int(x["contacts"]) for x in rose) == told["contacts"] > 0
+    micro = json.load(open(tmp_path / "gp_micro.json"))
+    assert micro["sliding"] == told["sliding"] and 0 <= micro["sliding"] <= 1
+    assert abs(micro["coordination"] - r["micro"]["coordination"]) < 1e-12  # the same committed state
+    vtk = {p.name.rsplit("-", 1)[0] for p in tmp_path.glob("*.vtk")}  # YADE numbers them: gp-spheres-00000000.vtk
+    assert vtk == {"gp-spheres", "gp-intrs"} and (tmp_path / "gp_rose.png").stat().st_size > 1000
+    assert "force_n" in next(tmp_path.glob("gp-intrs*.vtk")).read_text()
 
 
 def test_biaxial_reference_peaks_and_dilates(tmp_path, small_rve):

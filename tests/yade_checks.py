@@ -26,6 +26,19 @@ def main(work):
     import bz2
     strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # the run speed (steps/s) is the only difference  # noqa: E731
     r["same_seed_same_file"] = strip(a) == strip(b)
+    # the fast copy written by prepare gives the very bytes of the .xml.bz2; a stale one is not used
+    from yade_rve import rve as rve_module
+    fast_a, fast_b = rve_module.fast_copy_path(a), rve_module.fast_copy_path(b)
+    from_copy = rve_module.scene_string(a)
+    os.rename(fast_a, fast_a + ".off")
+    from_xml = rve_module.scene_string(a)
+    r["fast_copy_same_bytes"] = from_copy == from_xml and len(from_xml) > 1000
+    with open(fast_b, "rb") as f:
+        b_header = f.readline()
+    with open(fast_a, "wb") as f:  # b's header (another file's digest) over garbage
+        f.write(b_header + b"garbage")
+    r["stale_fast_copy_ignored"] = rve_module.scene_string(a) == from_xml and b_header.startswith(b"femxdem")
+    os.replace(fast_a + ".off", fast_a)
 
     rve = RVE(a)
     O.stringToScene(rve.converged_state)
@@ -82,6 +95,7 @@ def main(work):
     rve.apply(dH)
     micro = rve.commit()
     r["micro"] = micro
+    r["sliding"] = homogenise.sliding_share()
     r["commit_moves"] = bool(np.allclose(rve.current_stress(), s1, rtol=1e-12, atol=0))
     # save to xml.bz2 and step in memory; the test steps the file in another process
     rve.save(os.path.join(work, "committed.xml.bz2"))

@@ -22,7 +22,7 @@ import struct
 TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "restore_seconds", "relax_steps", "unbalanced", "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
-              "rotation", "sliding", "unbalanced")
+              "rotation", "unbalanced")
 
 
 def state_file_name(gp):

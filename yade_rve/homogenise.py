@@ -62,16 +62,12 @@ def contact_normals():
     return np.array(ang), np.array(fn)
 
 
-def micro_state():
-    """Micro-structural descriptors of the scene as a dict of floats.
+def sliding_share():
+    """Share of the real contacts at the Coulomb limit (|Fs| = tan(phi) Fn), 0 without contacts.
 
-    void_ratio (2D, periodic), coordination (mean contacts per disc),
-    fabric_xx/yy/xy (contact-normal fabric tensor), anisotropy (2 x the
-    difference of the fabric's principal values), rotation (mean in-plane
-    particle rotation since preparation, rad, counter-clockwise positive),
-    sliding (share of contacts at the Coulomb limit), unbalanced (YADE's
-    unbalanced force ratio).
-    """
+    A Python loop over the contacts (about 2.4 ms for 400 discs, 8 x the rest of
+    :func:`micro_state`), so it is not part of the per-step micro state: the
+    reference runs and the micro output report it."""
     n_real, n_slide = 0, 0
     for i in O.interactions:  # minieigen norms: numpy conversions here would cost 25x more
         if not i.isReal:
@@ -80,6 +76,19 @@ def micro_state():
         ph = i.phys
         if ph.shearForce.norm() >= (1 - 1e-6) * ph.normalForce.norm() * ph.tangensOfFrictionAngle > 0:
             n_slide += 1
+    return n_slide / max(n_real, 1)
+
+
+def micro_state():
+    """Micro-structural descriptors of the scene as a dict of floats (MICRO_KEYS; about 0.6 ms for 400 discs).
+
+    void_ratio (2D, periodic), coordination (mean contacts per disc),
+    fabric_xx/yy/xy (contact-normal fabric tensor), anisotropy (2 x the
+    difference of the fabric's principal values), rotation (mean in-plane
+    particle rotation since preparation, rad, counter-clockwise positive),
+    unbalanced (YADE's unbalanced force ratio).
+    """
+    n_real = O.interactions.countReal()
     fab = np.array(utils.fabricTensor(splitTensor=False)[0]) if n_real else np.zeros((3, 3))
     eig = np.linalg.eigvalsh(fab[:2, :2])
     rot = [b.state.rot()[2] for b in O.bodies]
@@ -89,7 +98,6 @@ def micro_state():
         fabric_xx=float(fab[0, 0]), fabric_yy=float(fab[1, 1]), fabric_xy=float(fab[0, 1]),
         anisotropy=float(2 * (eig[1] - eig[0])),
         rotation=float(np.mean(rot)) if rot else 0.0,
-        sliding=n_slide / max(n_real, 1),
         unbalanced=float(utils.unbalancedForce()),
     )
 
@@ -98,6 +106,6 @@ def summary():
     """JSON-friendly description of the scene: particles, stress, micro state."""
     s, _ = stress_and_tangent()
     m = micro_state()
-    m.update(particles=len(O.bodies), stress_xx=s[0], stress_yy=s[1], stress_xy=s[2],
+    m.update(sliding=sliding_share(), particles=len(O.bodies), stress_xx=s[0], stress_yy=s[1], stress_xy=s[2],
              fabric=[[m["fabric_xx"], m["fabric_xy"]], [m["fabric_xy"], m["fabric_yy"]]])
     return m

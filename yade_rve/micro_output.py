@@ -1,12 +1,15 @@
 """Micro output of one RVE state for ParaView and plots (paper Figs. 6 and 9b).
 
-* ``<name>-spheres.*.vtk``: discs (radius, in-plane rotation in rad, counter-clockwise positive);
-* ``<name>-intrs.*.vtk``: contact-force network as lines between disc centres with
+* ``<name>-spheres-00000000.vtk``: discs (radius, in-plane rotation in rad, counter-clockwise positive);
+* ``<name>-intrs-00000000.vtk``: contact-force network as lines between disc centres with
   the normal force magnitude ``force_n`` (N) and shear force magnitude ``force_s``
   (colour/tube by force_n in ParaView to see force chains);
 * ``<name>_rose.csv``: contact-normal distribution, 18 bins over [0, pi) (rad), counts and
-  summed normal force; ``<name>_rose.png``: its rose diagram (both directions drawn).
+  summed normal force; ``<name>_rose.png``: its rose diagram (both directions drawn);
+* ``<name>_micro.json``: the state's micro descriptors (:func:`homogenise.summary`: void ratio,
+  coordination, fabric, rotation, sliding share, stress in Pa, tension positive).
 """
+import json
 import math
 import os
 
@@ -41,7 +44,9 @@ def write_micro(state_path, out_dir, name):
     lines += [f"{a!r},{b!r},{c},{f!r}" for a, b, c, f in zip(edges[:-1], edges[1:], counts, force)]
     atomic_write_text(os.path.join(out_dir, f"{name}_rose.csv"), "\n".join(lines) + "\n")
     plot_rose(edges, counts, os.path.join(out_dir, f"{name}_rose.png"), name)
-    return dict(contacts=int(counts.sum()))
+    summary = homogenise.summary()
+    atomic_write_text(os.path.join(out_dir, f"{name}_micro.json"), json.dumps(summary, indent=1))
+    return dict(contacts=int(counts.sum()), sliding=summary["sliding"])
 
 
 def plot_rose(edges, counts, path, title):

@@ -14,12 +14,13 @@ import time
 
 import numpy as np
 
-from .yade_env import (O, utils, pack, Matrix3, Vector3, Bo1_Sphere_Aabb, FrictMat,
+from .yade_env import (O, utils, Matrix3, Vector3, Bo1_Sphere_Aabb, FrictMat,
                        ForceResetter, InsertionSortCollider, InteractionLoop,
                        Ig2_Sphere_Sphere_ScGeom, Ip2_FrictMat_FrictMat_FrictPhys,
                        Law2_ScGeom_FrictPhys_CundallStrack, NewtonIntegrator,
                        PeriTriaxController)
 from . import homogenise
+from yade import pack  # after yade_env (YADE's path); only packings need it
 from .files import atomic_path
 
 THICKNESS = 0.1  # m, out-of-plane size of the cell and of every disc
@@ -129,12 +130,14 @@ def ctrl_done(pressure, tol=1e-3):
 
 
 def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False):
-    """Write the prepared RVE to ``out`` (.xml.bz2) and its summary to ``out`` with .json."""
+    """Write the prepared RVE to ``out`` (.xml.bz2), its fast copy (.scene) and its summary (.json)."""
     if not str(out).endswith(".xml.bz2"):
         raise ValueError(f"--out {out}: the RVE file must end with .xml.bz2")
+    from .rve import write_fast_copy
     summary = build_packing(particles, pressure, seed, loose)
     with atomic_path(out) as tmp:
         O.save(tmp)
+    write_fast_copy(out)  # what the workers read at start-up (see rve.scene_string)
     json_path = str(out)[: -len(".xml.bz2")] + ".json"
     with atomic_path(json_path) as tmp:
         with open(tmp, "w") as f:

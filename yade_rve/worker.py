@@ -34,6 +34,7 @@ import ctypes
 import os
 import signal
 import sys
+import time
 import traceback
 
 PR_SET_CHILD_SUBREAPER = 36
@@ -84,12 +85,18 @@ class _Trial:
             return False
 
     def discard(self):
-        try:  # at once: it may still be computing its speculative micro states
+        """Kill the trial process at once (it may still be computing its speculative micro states).
+
+        Its exit (the kernel freeing its copied pages, a few ms) is waited for by :meth:`reap`,
+        which the holder calls once the next trial runs, off the evaluation's critical path."""
+        try:
             os.kill(self.pid, signal.SIGKILL)
         except OSError:
             pass
         os.close(self.orders)
         os.close(self.reports)
+
+    def reap(self):
         os.waitpid(self.pid, 0)
 
 
@@ -135,8 +142,10 @@ def serve(trials="fork"):
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed (YADE, warnings) goes to the log, not into the exchange
     inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
+    t0 = time.perf_counter()
     from .rve import RVE, is_scene_string, scene_string
-    print(f"worker {os.getpid()}: trials by {trials}", file=sys.stderr, flush=True)
+    print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s",
+          file=sys.stderr, flush=True)
     rves = {}
 
     def answer(req):
@@ -144,7 +153,7 @@ def serve(trials="fork"):
         cmd = req.get("cmd")
         try:
             if cmd == "load":
-                strings = {}
+                t0, strings = time.perf_counter(), {}
                 for gp, state in req["rves"].items():
                     if not is_scene_string(state):
                         if state not in strings:  # identical RVEs are read from their file once
@@ -154,6 +163,8 @@ def serve(trials="fork"):
                                    relax_tol=req.get("relax_tol"), own_scene=True,
                                    tangent=req.get("tangent", "eq5"), snapshots=not fork)
                 result = sorted(rves)
+                print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
+                      file=sys.stderr, flush=True)
             elif cmd == "evaluate":
                 result = {}
                 for gp, dh in req["dH"].items():
@@ -187,6 +198,7 @@ def serve(trials="fork"):
             return {"ok": False, "error": f"{type(e).__name__}: {e}"}
 
     trial = None  # fork: the process holding the current evaluation's trials
+    discarded = None  # fork: the last trial process, killed but not yet reaped
     while True:
         try:
             req = exchange.receive(inp)
@@ -200,7 +212,10 @@ def serve(trials="fork"):
                 os._exit(1)      # it died: so does this worker, and the coupling recovers it
             if cmd != "save":
                 trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
-                trial = None
+                trial, discarded = None, trial
+        if discarded is not None and not (fork and cmd == "evaluate"):
+            discarded.reap()
+            discarded = None
         if cmd == "quit":
             exchange.send(out, {"ok": True, "result": None})
             return 0
@@ -210,9 +225,13 @@ def serve(trials="fork"):
         child, pipes = _fork_trial()
         if not child:
             trial = pipes
+            if discarded is not None:
+                discarded.reap()
+                discarded = None
             if not trial.answered():
                 os._exit(1)  # the evaluation died (killed, crashed): the coupling sees this worker die
             continue
+        discarded = None  # the holder's child, not this process's
         try:  # in the trial process: answer, then wait to be discarded or to take over
             ans = answer(req)
             exchange.send(out, ans)

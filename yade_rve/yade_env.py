@@ -4,18 +4,47 @@ YADE 2023.02a ships its Python package outside ``sys.path``; this module
 adds it once and re-exports the objects the RVE code needs.  Only modules
 of :mod:`yade_rve` that really drive a scene import this module, so the
 package (and its exchange format) stays importable without YADE.
+
+Start-up cost: ``yade.runtime`` imports IPython (about 0.3 s, a third of
+``import yade``) only to read its version number.  No process here runs an
+interactive shell, so while YADE is imported a placeholder module carrying
+the installed IPython's version stands in for it and is removed right after:
+a later ``import IPython`` gets the real one.  ``yade.pack`` (0.1 s) is
+imported only by :mod:`yade_rve.packing`, which makes packings.
 """
+import importlib.metadata
 import os
 import sys
+import types
 
 YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-double/py"
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 if os.path.isdir(YADE_PY) and YADE_PY not in sys.path:
     sys.path.insert(1, YADE_PY)
 
-import yade  # noqa: E402,F401
+
+def _ipython_placeholder():
+    """A module named IPython with the installed IPython's version (what yade.runtime reads), or None."""
+    if "IPython" in sys.modules:
+        return None
+    try:
+        version = importlib.metadata.version("ipython")
+    except importlib.metadata.PackageNotFoundError:
+        return None  # YADE then imports (and fails on) the real thing as usual
+    module = types.ModuleType("IPython", "placeholder while YADE starts (see yade_rve.yade_env)")
+    module.__version__ = version
+    return module
+
+
+_placeholder = _ipython_placeholder()
+if _placeholder is not None:
+    sys.modules["IPython"] = _placeholder
+try:
+    import yade  # noqa: E402,F401
+finally:
+    if _placeholder is not None and sys.modules.get("IPython") is _placeholder:
+        del sys.modules["IPython"]
 from yade import O, utils  # noqa: E402,F401
-from yade import pack  # noqa: E402,F401
 from yade.minieigenHP import Matrix3, Vector3  # noqa: E402,F401
 from yade.wrapper import (  # noqa: E402,F401
     Bo1_Sphere_Aabb, FrictMat, ForceResetter, InsertionSortCollider,
