@@ -217,7 +217,7 @@ class PersistentFarm:
         self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
                            migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0,
-                           slowest_worker_seconds=0.0)
+                           slowest_worker_seconds=0.0, stepping_seconds=0.0)
         states = rve_states if isinstance(rve_states, dict) else {k: str(rve_states) for k in self.keys}
         self.base = {k: states[k] for k in self.keys}   # last saved state file of each RVE
         self.history = []                               # committed increments since then: [{gp: dH}]
@@ -344,6 +344,7 @@ class PersistentFarm:
             self.work[k] = float(n)  # DEM steps: for the balance (deterministic, so runs repeat exactly)
             per_worker[self.owner[k]] += s
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
+        self.timing["stepping_seconds"] += float(info["stepping_seconds"].sum())
         self.timing["slowest_worker_seconds"] += float(per_worker.max(initial=0.0))  # its DEM + restores
         self.timing["restore_seconds"] += float(info["restore_seconds"].sum())
         self.timing["evaluate_seconds"] += time.perf_counter() - t0
@@ -434,8 +435,8 @@ class BatchFarm:
                 shutil.copyfile(src, dst)
         self._micro = None
         self.failures = {k: 0 for k in self.keys}
-        self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
-                           workers=self.jobs)
+        self.timing = dict(dem_seconds=0.0, stepping_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0,
+                           commit_seconds=0.0, workers=self.jobs)
         self.batch = shutil.which("yade-batch") or "/usr/bin/yade-batch"
 
     def timeout(self, dH, n_jobs):
@@ -467,6 +468,7 @@ class BatchFarm:
         info = np.array([results[k]["info"] for k in self.keys])
         self._micro = np.array([results[k]["micro"] for k in self.keys])
         self.timing["dem_seconds"] += float(info[:, STEP_INFO_KEYS.index("dem_seconds")].sum())
+        self.timing["stepping_seconds"] += float(info[:, STEP_INFO_KEYS.index("stepping_seconds")].sum())
         self.timing["restore_seconds"] += float(info[:, STEP_INFO_KEYS.index("restore_seconds")].sum())
         self.timing["evaluate_seconds"] += time.perf_counter() - t0
         return stress, tangent, {n: info[:, i] for i, n in enumerate(STEP_INFO_KEYS)}

@@ -292,7 +292,7 @@ def run(specimen, args, title):
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
                   checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps - first,
                   **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
-    summed = ("farm_dem_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
+    summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))

@@ -8,7 +8,10 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
   load step, measured from the last converged state (full, non-symmetric);
 * out of ``evaluate``: ``stress`` = [sxx, syy, sxy] (Pa, Cauchy, tension positive),
   ``tangent`` = 3x3 symmetric D with dstress = D @ [dexx, deyy, 2 dexy] (Pa),
-  ``info`` = STEP_INFO_KEYS (DEM steps, seconds, unbalanced force ratio, ...);
+  ``info`` = STEP_INFO_KEYS: DEM steps; ``dem_seconds``, the RVE's whole computation of the
+  evaluation (deformation set-up, DEM steps, homogenisation; restoring excluded);
+  ``stepping_seconds``, the part spent inside YADE's ``O.step()``; ``restore_seconds``;
+  relaxation steps, unbalanced force ratio, error of the applied increment;
 * ``commit``: every RVE makes its last trial its converged state and returns
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
@@ -20,7 +23,8 @@ import pickle
 import struct
 
 TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
-STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "restore_seconds", "relax_steps", "unbalanced", "increment_error")
+STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
+                  "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
               "rotation", "unbalanced")
 

@@ -21,20 +21,28 @@ from .exchange import STEP_INFO_KEYS
 TANGENTS = ("eq5", "perturbation")
 
 
-def matrix_root(m, n, terms=40):
-    """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series."""
+def matrix_root(m, n, tol=1e-18, max_terms=300):
+    """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series.
+
+    Each series stops once its terms fall below ``tol`` (a handful of terms for
+    load-step increments of order 1e-3)."""
     a = m - np.eye(3)
     if np.max(np.abs(a)) > 0.5:
         raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {np.max(np.abs(a)):.3g}")
     log, p = np.zeros((3, 3)), np.eye(3)
-    for k in range(1, terms + 1):
+    for k in range(1, max_terms + 1):
         p = p @ a
-        log += ((-1) ** (k + 1) / k) * p
+        term = ((-1) ** (k + 1) / k) * p
+        log += term
+        if np.max(np.abs(term)) < tol:
+            break
     x = log / n
     out, p = np.eye(3), np.eye(3)
-    for k in range(1, terms + 1):
+    for k in range(1, max_terms + 1):
         p = p @ x / k
         out += p
+        if np.max(np.abs(p)) < tol:
+            break
     return out
 
 
@@ -43,23 +51,33 @@ def dem_steps_for(dH, strain_per_step):
     return max(int(math.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
 
 
+_stepping = [0.0]  # seconds spent inside O.step() in this process
+
+
 def _steps(n):
     """Run n DEM steps synchronously (O.step avoids O.run's ~40 ms wait overhead per call)."""
+    t0 = time.perf_counter()
     for _ in range(n):
         O.step()
+    _stepping[0] += time.perf_counter() - t0
 
 
-def _add_spin(w):
-    """Add the angular velocity w (rad/s, about z) to every disc."""
+def _add_spin(states, w):
+    """Add the angular velocity w (rad/s, about z) to every disc (``states``: their State objects)."""
     if w != 0.0:
-        for b in O.bodies:
-            b.state.angVel = b.state.angVel + Vector3(0, 0, w)
+        dw = Vector3(0, 0, w)
+        for st in states:
+            st.angVel = st.angVel + dw
 
 
-def _deform(dH, ns):
-    """Deform the current scene by the gradient increment dH (2x2) in ns DEM steps; return the error.
+def _deform(dH, ns, states):
+    """Deform the current scene by the gradient increment dH (2x2) in ns DEM steps.
 
     (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf.
+    ``states``: the State of every disc of the scene (see RVE._body_states).  Returns
+    (error of the applied increment, spin): the discs keep the cell's spin (rad/s)
+    in their angular velocities until it is taken off with ``_add_spin(states, -spin)``,
+    which must happen before any further DEM step (most trials are discarded first).
     """
     f0 = np.array(O.cell.trsf)
     inc = np.eye(3)
@@ -67,14 +85,13 @@ def _deform(dH, ns):
     lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
     spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
     O.cell.velGrad = _m3(lgrad)
-    O.step()                 # this step still runs at the old (zero) rate: YADE's one-step lag
-    _add_spin(spin)          # discs turn with the cell's rigid rotation: objectivity
+    _steps(1)                # this step still runs at the old (zero) rate: YADE's one-step lag
+    _add_spin(states, spin)  # discs turn with the cell's rigid rotation: objectivity
     _steps(ns - 1)
     O.cell.velGrad = Matrix3.Zero
-    O.step()                 # ... the ns-th step of lgrad; the next step runs at zero rate
-    _add_spin(-spin)
+    _steps(1)                # ... the ns-th step of lgrad; the next step runs at zero rate
     applied = np.array(O.cell.trsf) @ np.linalg.inv(f0) - np.eye(3)
-    return float(np.max(np.abs(applied - (inc - np.eye(3)))))
+    return float(np.max(np.abs(applied - (inc - np.eye(3))))), spin
 
 
 def is_scene_string(state):
@@ -170,9 +187,11 @@ class RVE:
         if tangent not in TANGENTS:
             raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self._snapshots = bool(snapshots) or not own_scene
+        self._states = None  # the discs' State objects of the scene, while it is not replaced
+        self._spin = 0.0     # cell spin (rad/s) still on the discs after the last deformation
         if is_scene_string(state):
             if own_scene:
-                O.stringToScene(state)
+                self._load_string(state)
         else:
             O.load(str(state))
             state = O.sceneToString() if self._snapshots else None
@@ -186,11 +205,30 @@ class RVE:
         self._micro = None       # the trial's micro state, once computed
         # own scene holding the converged state, unstepped: apply() needs no restore
         self._pristine = own_scene
+        if own_scene:  # fetched once here, so that forked trials inherit them
+            self._body_states()
 
     # -- the exchange -----------------------------------------------------
     def _activate(self):
         if self._scene is not None:
             O.switchToScene(self._scene)
+
+    def _load_string(self, state):
+        """Replace the active scene by the scene string ``state`` (its bodies are new objects)."""
+        O.stringToScene(state)
+        self._states, self._spin = None, 0.0
+
+    def _stop_spin(self):
+        """Take the cell's spin of the last deformation off the discs (see _deform); the scene is active."""
+        if self._spin:
+            _add_spin(self._body_states(), -self._spin)
+            self._spin = 0.0
+
+    def _body_states(self):
+        """The State of every disc of the active scene (cached: fetching them costs ~1 ms per 400 discs)."""
+        if self._states is None:
+            self._states = [b.state for b in O.bodies]
+        return self._states
 
     def apply(self, dH, steps=None):
         """Deform the converged state by dH; return (stress[3], tangent[3x3], step info dict).
@@ -207,17 +245,18 @@ class RVE:
         self._restore()
         self._pristine = False
         t1 = time.perf_counter()
-        steps0 = O.iter
+        steps0, stepping0 = O.iter, _stepping[0]
         ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
-        err = _deform(dH, ns)
+        err, self._spin = _deform(dH, ns, self._body_states())
         relax_steps = 0
         if self.relax_tol is not None:
+            self._stop_spin()
             relax_steps = self._relax()
         stress, tangent = homogenise.stress_and_tangent()
         if self.tangent == "perturbation":
             tangent = self._trial_tangent()
         info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t1,
-                    restore_seconds=t1 - t0,
+                    stepping_seconds=_stepping[0] - stepping0, restore_seconds=t1 - t0,
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
@@ -231,16 +270,17 @@ class RVE:
         as many DEM steps as the rate allows, against the same number of steps at
         zero deformation (so that the trial's own drift cancels).
         """
+        self._stop_spin()
         trial = O.sceneToString()
         eps = self.perturbation
         ns = dem_steps_for(np.array([[eps]]), self.strain_per_step)
         out = []
         for dh in (np.zeros((2, 2)), np.array([[eps, 0], [0, 0]]), np.array([[0, 0], [0, eps]]),
                    np.array([[0, eps / 2], [eps / 2, 0]])):
-            O.stringToScene(trial)
-            _deform(dh, ns)
+            self._load_string(trial)
+            _deform(dh, ns, self._body_states())  # its spin stays: the state is dropped
             out.append(homogenise.stress_and_tangent()[0])
-        O.stringToScene(trial)
+        self._load_string(trial)
         return np.column_stack([(s - out[0]) / eps for s in out[1:]])
 
     def _relax(self):
@@ -256,8 +296,7 @@ class RVE:
         """Make the last trial the converged state; return its micro state (dict of floats)."""
         if not self._has_trial:
             raise RuntimeError("commit() without a trial: call apply() first")
-        micro = self.trial_micro()
-        self._activate()
+        micro = self.settle()
         self._converged = O.sceneToString() if self._snapshots else None
         self._has_trial, self._micro = False, None
         # in its own scene, the committed trial is the converged state: the next apply() continues it in
@@ -265,12 +304,16 @@ class RVE:
         self._pristine = self._scene is not None
         return micro
 
-    def trial_micro(self):
-        """Micro state (dict of floats, see :func:`homogenise.micro_state`) of the last trial, computed once."""
+    def settle(self):
+        """Ready the last trial for commit(): take the cell's spin off its discs and compute its micro state
+        (dict of floats, see :func:`homogenise.micro_state`), once; return the micro state.
+
+        The persistent worker calls it while the coupling decides whether the trial is kept."""
         if not self._has_trial:
             raise RuntimeError("no trial: call apply() first")
+        self._activate()
+        self._stop_spin()
         if self._micro is None:
-            self._activate()
             self._micro = homogenise.micro_state()
         return self._micro
 
@@ -290,7 +333,7 @@ class RVE:
         """Put the converged state into the (active) scene unless it is already there."""
         self._activate()
         if not self._pristine:
-            O.stringToScene(self._snapshot())
+            self._load_string(self._snapshot())
         self._pristine = self._scene is not None
 
     @property

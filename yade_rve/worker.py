@@ -118,12 +118,12 @@ def _fork_trial():
 def _await_order(pipes, rves):
     """In the trial process, after answering: exit unless told to commit (then return).
 
-    While the coupling assembles, solves and the other workers finish, the trials'
-    micro states are computed ahead (a commit then only sends them)."""
+    While the coupling assembles, solves and the other workers finish, the trials are
+    settled ahead (spin off, micro states computed: a commit then only sends them)."""
     orders_r, reports_w = pipes
     os.write(reports_w, b"R")
     for r in rves:
-        r.trial_micro()
+        r.settle()
     if os.read(orders_r, 1) != b"C":
         os._exit(0)
     os.write(reports_w, b"T")
