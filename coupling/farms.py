@@ -3,6 +3,8 @@
 A farm owns the RVEs of a set of Gauss points ``gps`` (rows ``(original cell
 index, point index)``) and implements, in the order of ``gps``:
 
+* ``converged() -> stress (n, 3), tangent (n, 3, 3)`` of the converged states as they are (no DEM
+  step; the tangent is Eq. 5's): the material before the first load step;
 * ``evaluate(dH) -> stress (n, 3), tangent (n, 3, 3), info {key: (n,)}`` with dH (n, 2, 2)
   the load step's displacement-gradient increment from the converged state;
 * ``commit() -> micro {key: (n,)}``, ``revert()``;
@@ -64,6 +66,9 @@ class ElasticFarm:
         self.stress = np.tile(np.asarray(stress0, float), (len(self.gps), 1))
         self._trial = None
         self.timing = {}
+
+    def converged(self):
+        return self.stress.copy(), np.broadcast_to(self.C, (len(self.gps), 3, 3)).copy()
 
     def evaluate(self, dH):
         eps = np.stack([dH[:, 0, 0], dH[:, 1, 1], dH[:, 0, 1] + dH[:, 1, 0]], axis=1)
@@ -328,6 +333,13 @@ class PersistentFarm:
             req[self.owner[k]][k] = v
         return req
 
+    def converged(self):
+        res = {}
+        for part in self._all({w: {"cmd": "state"} for w in range(len(self.workers))}, "state").values():
+            res.update(part)
+        return (np.array([res[k][0] for k in self.keys]).reshape(-1, 3),
+                np.array([res[k][1] for k in self.keys]).reshape(-1, 3, 3))
+
     def evaluate(self, dH):
         t0 = time.perf_counter()
         self._last_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
@@ -447,12 +459,11 @@ class BatchFarm:
     def _path(self, kind, k, ext=".xml.bz2"):
         return os.path.join(self.dirs[kind], exchange.state_file_name(k).replace(".xml.bz2", ext))
 
-    def evaluate(self, dH):
-        t0 = time.perf_counter()
-        dH = {k: d for k, d in zip(self.keys, dH)}
+    def _results(self, dH, mode):
+        """{key: result} of one yade-batch job per Gauss point (``mode`` evaluate or state), failed jobs rerun."""
         results, todo = {}, list(self.keys)
         while todo:
-            got, why = self._run_jobs(todo, dH)
+            got, why = self._run_jobs(todo, dH, mode)
             results.update(got)
             todo = [k for k in todo if k not in got]
             for k in todo:
@@ -463,6 +474,16 @@ class BatchFarm:
             if todo:
                 print(f"  yade-batch: {len(todo)} job(s) failed ({why[todo[0]]}); running them again",
                       file=sys.stderr, flush=True)
+        return results
+
+    def converged(self):
+        results = self._results({k: np.zeros((2, 2)) for k in self.keys}, "state")
+        return (np.array([results[k]["stress"] for k in self.keys]),
+                np.array([results[k]["tangent"] for k in self.keys]))
+
+    def evaluate(self, dH):
+        t0 = time.perf_counter()
+        results = self._results({k: d for k, d in zip(self.keys, dH)}, "evaluate")
         stress = np.array([results[k]["stress"] for k in self.keys])
         tangent = np.array([results[k]["tangent"] for k in self.keys])
         info = np.array([results[k]["info"] for k in self.keys])
@@ -476,7 +497,7 @@ class BatchFarm:
     def _log(self, k):
         return os.path.join(self.dirs["logs"], f"job.{exchange.state_file_name(k)[:-8]}.log")
 
-    def _run_jobs(self, keys, dH):
+    def _run_jobs(self, keys, dH, mode="evaluate"):
         """One yade-batch run for ``keys``; return ({key: result dict}, {key: why it failed})."""
         for k in keys:
             for p in (self._path("results", k, ".npz"), self._path("trial", k)):
@@ -484,12 +505,12 @@ class BatchFarm:
                     os.remove(p)
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
-            f.write("description state trial result dh00 dh01 dh10 dh11 rate relax\n")
+            f.write("description state trial result dh00 dh01 dh10 dh11 rate relax mode\n")
             for k in keys:
                 f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path("states", k)),
                                   repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
                                  + [repr(float(x)) for x in np.ravel(dH[k])]
-                                 + [repr(float(self.strain_per_step)), repr(self.relax_tol)]) + "\n")
+                                 + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")
         cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
                os.path.join(self.dirs["logs"], "job.@.log"), table,
                os.path.join(os.path.dirname(exchange.__file__), "batch_job.py")]

@@ -132,9 +132,8 @@ class MultiscaleSolver:
             t = -ld.value * n if isinstance(ld, Pressure) else ufl.as_vector(ld.value)
             ext += ufl.inner(t, v) * ds(tag)
         dx = self.q.dx
-        # initial stress and tangent: the converged RVEs under a zero increment
-        stress, tangent, _ = self.farm.evaluate(np.zeros((self.q.n, 2, 2)))
-        self.farm.revert()
+        # initial stress and tangent: the converged (prepared or resumed) RVEs as they are
+        stress, tangent = self.farm.converged()
         diag = np.mean(tangent[:, [0, 1], [0, 1]]) if len(tangent) else 0.0
         self.modulus = self.comm.allreduce(float(diag) * len(tangent), op=MPI.SUM) / max(
             self.comm.allreduce(len(tangent), op=MPI.SUM), 1)  # Pa, mean of D11 and D22

@@ -39,17 +39,17 @@ def same(a, b, skip=("wall_seconds",)):
             assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12), col
 
 
-# evaluation 11 of Gauss point (0, 1) is in load step 3 (1 initial + 4 + 4 iterations before it)
+# evaluation 10 of Gauss point (0, 1) is in load step 3 (4 + 4 iterations before it)
 @pytest.mark.parametrize("kind", ["kill", "segv", "exit", "hang", "garble", "nan"])
 def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
-    p = run(tmp_path / "o", fault=f"{kind} 0 1 11")
+    p = run(tmp_path / "o", fault=f"{kind} 0 1 10")
     assert p.returncode == 0, p.stdout[-3000:]
     assert "restarting it from the saved states (+1 steps)" in p.stdout
     same(clean, read_csv(tmp_path / "o" / "response.csv"))
 
 
 def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
-    p = run(tmp_path / "o", fault="exit 0 2 11 always")
+    p = run(tmp_path / "o", fault="exit 0 2 10 always")
     assert p.returncode == 4
     err = [l for l in p.stdout.splitlines() if l.startswith("error:")][-1]
     assert "Gauss point (0, 2)" in err and "rve_0_2.xml.bz2" in err and ".log" in err
@@ -59,7 +59,7 @@ def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
 
 
 def test_batch_job_fault_is_retried(tmp_path, clean):
-    p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")
+    p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")  # its first job: the initial state
     assert p.returncode == 0, p.stdout[-3000:]
     assert "running them again" in p.stdout
     same(clean, read_csv(tmp_path / "o" / "response.csv"))

@@ -4,7 +4,9 @@ Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
 ``state`` (converged .xml.bz2), ``trial`` (where to save the trial state),
 ``result`` (.npz with stress, tangent, info and micro state), the increment
 ``dh00 dh01 dh10 dh11`` (d(du)/dx, see :mod:`yade_rve.exchange`), ``rate``
-(strain per DEM step) and ``relax`` (unbalanced-force tolerance or None).
+(strain per DEM step), ``relax`` (unbalanced-force tolerance or None) and ``mode``:
+``evaluate``, or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
+step, no trial file; info zero).
 Outputs are written atomically, so a crashed job leaves no partial result.
 """
 import os
@@ -16,10 +18,11 @@ import numpy as np  # noqa: E402
 from yade import utils  # noqa: E402
 
 utils.readParamsFromTable(state="", trial="", result="", dh00=0.0, dh01=0.0, dh10=0.0, dh11=0.0,
-                          rate=1e-5, relax=None, noTableOk=True)
+                          rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
 from yade.params import table  # noqa: E402
 
 from yade_rve.rve import RVE  # noqa: E402
+from yade_rve import homogenise  # noqa: E402
 from yade_rve.files import atomic_path  # noqa: E402
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
 
@@ -29,11 +32,16 @@ gp = tuple(int(x) for x in os.path.basename(table.state).split(".")[0].split("_"
 fault = exchange.injected_fault(gp)  # test hook, unset in normal runs
 exchange.fire_fault(fault)
 rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax)
-stress, tangent, info = rve.apply(np.array([[table.dh00, table.dh01], [table.dh10, table.dh11]]))
+if table.mode == "state":
+    stress, tangent = rve.converged_response()
+    info = dict.fromkeys(STEP_INFO_KEYS, 0.0)
+    micro = homogenise.micro_state()
+else:
+    stress, tangent, info = rve.apply(np.array([[table.dh00, table.dh01], [table.dh10, table.dh11]]))
+    micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
+    rve.save(table.trial)
 if fault == "nan":
     stress = stress * float("nan")
-micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
-rve.save(table.trial)
 if fault == "garble":
     with open(table.result, "wb") as f:
         f.write(b"garbage")

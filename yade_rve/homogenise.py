@@ -79,8 +79,10 @@ def sliding_share():
     return n_slide / max(n_real, 1)
 
 
-def micro_state():
-    """Micro-structural descriptors of the scene as a dict of floats (MICRO_KEYS; about 0.6 ms for 400 discs).
+def micro_state(states=None):
+    """Micro-structural descriptors of the scene as a dict of floats (MICRO_KEYS; about 0.5 ms for 400 discs).
+
+    ``states``: the discs' State objects, if the caller has them (saves fetching them).
 
     void_ratio (2D, periodic), coordination (mean contacts per disc),
     fabric_xx/yy/xy (contact-normal fabric tensor), anisotropy (2 x the
@@ -91,7 +93,7 @@ def micro_state():
     n_real = O.interactions.countReal()
     fab = np.array(utils.fabricTensor(splitTensor=False)[0]) if n_real else np.zeros((3, 3))
     eig = np.linalg.eigvalsh(fab[:2, :2])
-    rot = [b.state.rot()[2] for b in O.bodies]
+    rot = [st.rot()[2] for st in (states if states is not None else (b.state for b in O.bodies))]
     return dict(
         void_ratio=float(utils.voidratio2D(zlen=O.cell.hSize[2, 2])),
         coordination=2.0 * n_real / max(len(O.bodies), 1),

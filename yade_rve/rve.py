@@ -314,7 +314,7 @@ class RVE:
         self._activate()
         self._stop_spin()
         if self._micro is None:
-            self._micro = homogenise.micro_state()
+            self._micro = homogenise.micro_state(self._body_states())
         return self._micro
 
     def revert(self):
@@ -353,8 +353,14 @@ class RVE:
 
     def current_stress(self):
         """Stress [sxx, syy, sxy] (Pa) of the converged state."""
+        return self.converged_response()[0]
+
+    def converged_response(self):
+        """Stress [sxx, syy, sxy] (Pa) and Eq. 5 tangent (3x3, Pa) of the converged state, without a DEM step.
+
+        (Eq. 5 whatever ``tangent`` says: a perturbation would step the converged state.)"""
         self._restore()
-        return homogenise.stress_and_tangent()[0]
+        return homogenise.stress_and_tangent()
 
     def perturbation_tangent(self, eps=1e-5):
         """Finite-difference tangent (3x3) from the converged state: columns for [exx, eyy, 2exy].

@@ -8,6 +8,7 @@ own.  Requests (dicts):
 
 * ``{"cmd": "load", "rves": {gp: path_or_scene_string}, "strain_per_step": x, "relax_tol": y,
   "tangent": "eq5" | "perturbation"}``
+* ``{"cmd": "state"}`` -> ``{gp: (stress, tangent)}`` of the converged states (no DEM step)
 * ``{"cmd": "evaluate", "dH": {gp: 2x2}}`` -> ``{gp: (stress, tangent, info)}``
 * ``{"cmd": "commit"}`` -> ``{gp: micro}``; ``{"cmd": "revert"}``
 * ``{"cmd": "save", "paths": {gp: path}}`` writes converged states
@@ -177,6 +178,8 @@ def serve(trials="fork"):
                     result[gp] = rves[gp].apply(dh)
                     if fault == "nan":
                         result[gp] = (result[gp][0] * float("nan"),) + result[gp][1:]
+            elif cmd == "state":
+                result = {gp: r.converged_response() for gp, r in rves.items()}
             elif cmd == "commit":
                 result = {gp: r.commit() for gp, r in rves.items()}
             elif cmd == "revert":
@@ -210,7 +213,7 @@ def serve(trials="fork"):
                 if trial.take_over():
                     os._exit(0)  # the trial process now holds the converged states and answers
                 os._exit(1)      # it died: so does this worker, and the coupling recovers it
-            if cmd != "save":
+            if cmd not in ("save", "state"):  # those only read the converged states
                 trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
                 trial, discarded = None, trial
         if discarded is not None and not (fork and cmd == "evaluate"):

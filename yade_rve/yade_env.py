@@ -12,7 +12,7 @@ the installed IPython's version stands in for it and is removed right after:
 a later ``import IPython`` gets the real one.  ``yade.pack`` (0.1 s) is
 imported only by :mod:`yade_rve.packing`, which makes packings.
 """
-import importlib.metadata
+import importlib.util
 import os
 import sys
 import types
@@ -23,14 +23,25 @@ if os.path.isdir(YADE_PY) and YADE_PY not in sys.path:
     sys.path.insert(1, YADE_PY)
 
 
+def _ipython_version():
+    """The installed IPython's version, from its .dist-info folder name (importlib.metadata costs 20 ms), or None."""
+    spec = importlib.util.find_spec("IPython")
+    if spec is None or not spec.origin:
+        return None
+    site = os.path.dirname(os.path.dirname(spec.origin))
+    for name in os.listdir(site):
+        if name.lower().startswith("ipython-") and name.endswith((".dist-info", ".egg-info")):
+            return name[len("ipython-"):].rsplit(".", 1)[0].split("-")[0]  # ipython-8.5.0[-py3.11].dist-info
+    return None
+
+
 def _ipython_placeholder():
     """A module named IPython with the installed IPython's version (what yade.runtime reads), or None."""
     if "IPython" in sys.modules:
         return None
-    try:
-        version = importlib.metadata.version("ipython")
-    except importlib.metadata.PackageNotFoundError:
-        return None  # YADE then imports (and fails on) the real thing as usual
+    version = _ipython_version()
+    if version is None:
+        return None  # YADE then imports the real thing as usual
     module = types.ModuleType("IPython", "placeholder while YADE starts (see yade_rve.yade_env)")
     module.__version__ = version
     return module
