@@ -96,8 +96,34 @@ MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
 
 
+def _children(pid):
+    """Child pids of ``pid`` (Linux /proc/PID/task/TID/children); None where the kernel lacks that file."""
+    kids = []
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{tid}/children") as f:
+                kids += [int(x) for x in f.read().split()]
+    except FileNotFoundError:
+        return None if os.path.exists(f"/proc/{pid}") and not kids else kids
+    except OSError:
+        pass
+    return kids
+
+
 def process_tree(pid):
     """``pid`` and all its descendants (from /proc), parents first."""
+    tree, todo = [], [pid]
+    while todo:
+        p = todo.pop(0)
+        tree.append(p)
+        kids = _children(p)
+        if kids is None:  # no children files: scan every process's parent instead
+            return _process_tree_by_scan(pid)
+        todo += kids
+    return tree
+
+
+def _process_tree_by_scan(pid):
     children = {}
     for d in os.listdir("/proc"):
         if d.isdigit():

@@ -221,7 +221,8 @@ def serve(trials="fork"):
             discarded = None
         if cmd == "quit":
             exchange.send(out, {"ok": True, "result": None})
-            return 0
+            sys.stderr.flush()
+            os._exit(0)  # YADE's scenes need no tidying up (Python's exit would spend ~0.1 s on it)
         if not (fork and cmd == "evaluate"):
             exchange.send(out, answer(req))
             continue
