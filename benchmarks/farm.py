@@ -2,13 +2,26 @@
 
 P32: biaxial, 2 x 4 Q1 elements (32 Gauss points) of the default 400-disc RVE, 100 kPa, 10 load steps
 of 1e-3 axial strain, with each backend (2 workers / 2 yade-batch jobs; the persistent one with its
-trials forked, the default, and with scene-string restores).  For each: wall time, Newton
-iterations and the split of time (DEM stepping, RVE state restore, other farm overhead: process
-start-up, dispatch, state files and pipes; FEM assembly and solve); plus the DEM-only bound (summed DEM
-stepping time / workers).  Paper scale (--paper-steps K > 0): the 8 x 16 mesh (512 RVEs) for K steps.
+trials forked, the default, and with scene-string restores).  For each: wall time, Newton iterations
+and the split of the wall time into
+
+* DEM stepping / workers (time inside YADE's ``O.step()``, summed over RVEs): **the DEM-only bound**;
+* the RVEs' other computation / workers (deformation set-up, the cell spin on the discs, homogenised
+  stress and tangent);
+* RVE state restores / workers (``--trials restore``; yade-batch: loading the .xml.bz2 state);
+* load imbalance (the slowest worker's RVE time per evaluation, summed, minus the mean);
+* communication (evaluation wall minus the slowest worker: pipes, pickling, forks; yade-batch: its
+  dispatch, process start-ups and state files);
+* commits (micro states, taking the trials over; yade-batch: renaming state files);
+* set-up (worker processes' start-up, YADE's import, reading the RVEs, the initial state; mesh and forms);
+* FEM assembly and solve, and the rest (outputs: response.csv, fields.xdmf).
+
+``wall`` is the run's own clock (from the solver's set-up to the last step); ``process wall`` is the
+whole command as a user times it (interpreter start, imports of dolfinx, exit included).
+Paper scale (--paper-steps K > 0): the 8 x 16 mesh (512 RVEs, ``--paper`` settings) for K steps.
 
 Usage: scripts/py benchmarks/farm.py [--backends persistent persistent-restore batch] [--steps 10]
-       [--paper-steps 2]
+       [--paper-steps 3]
 Writes benchmarks/results/farm.csv and farm.png.
 """
 import argparse
@@ -18,9 +31,19 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
+PARTS = [("stepping_bound", "DEM stepping / workers (the bound)"),
+         ("rve_other_seconds", "RVE deformation set-up + homogenisation / workers"),
+         ("restore_seconds_per_worker", "RVE state restore / workers"),
+         ("imbalance_seconds", "load imbalance"),
+         ("communication_seconds", "communication (pipes, forks; batch: dispatch, start-ups, files)"),
+         ("commit_seconds", "commits (micro states)"),
+         ("setup_seconds", "set-up (worker start-up, YADE import, RVEs)"),
+         ("fem_seconds", "FEM assembly + solve"),
+         ("rest_seconds", "rest (outputs)")]
 
 
 def run_case(name, opts, work):
@@ -28,25 +51,33 @@ def run_case(name, opts, work):
     cmd = [os.path.join(ROOT, "scripts", "py"), os.path.join(ROOT, "demos", "biaxial.py"), "--out", out,
            "--overwrite", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts]
     print("running", name, " ".join(opts), flush=True)
+    t0 = time.perf_counter()
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process_wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"{name} failed:\n{p.stdout[-3000:]}")
     t = json.load(open(os.path.join(out, "timing.json")))
-    workers = max(t.get("farm_workers", 1), 1)
-    fem = t["assemble_seconds"] + t["solve_seconds"]
-    dem_bound = t["farm_dem_seconds"] / workers
-    row = dict(case=name, gauss_points=t["gauss_points"], steps=t["steps"], wall_seconds=t["wall_seconds"],
+    w = max(t.get("farm_workers", 1), 1)
+    dem, stepping, restore = t["farm_dem_seconds"], t["farm_stepping_seconds"], t["farm_restore_seconds"]
+    slowest = t.get("farm_slowest_worker_seconds", (dem + restore) / w)  # batch: jobs are not workers
+    row = dict(case=name, gauss_points=t["gauss_points"], steps=t["steps"], workers=w,
+               wall_seconds=t["wall_seconds"], process_wall_seconds=process_wall,
                iterations=t["iterations"], iterations_per_step=t["iterations"] / t["steps"],
-               dem_seconds=t["farm_dem_seconds"], restore_seconds=t["farm_restore_seconds"],
-               fem_seconds=fem, dem_only_bound=dem_bound, workers=workers,
-               setup_seconds=t["setup_seconds"], commit_seconds=t["farm_commit_seconds"],
-               worker_rss_mb=t.get("farm_worker_rss_mb", 0.0))
-    row["other_farm_seconds"] = (t["farm_evaluate_seconds"] + t["farm_commit_seconds"]
-                                 - (t["farm_dem_seconds"] + t["farm_restore_seconds"]) / workers)
-    row["wall_over_bound"] = row["wall_seconds"] / dem_bound
-    row["checkpoint_seconds"] = t["checkpoint_seconds"]
-    row["seconds_per_step"] = (row["wall_seconds"] - row["setup_seconds"] - t["checkpoint_seconds"]) / t["steps"]
-    print("  " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
+               stepping_bound=stepping / w, rve_other_seconds=(dem - stepping) / w,
+               restore_seconds_per_worker=restore / w,
+               imbalance_seconds=max(slowest - (dem + restore) / w, 0.0),
+               communication_seconds=t["farm_evaluate_seconds"] - max(slowest, (dem + restore) / w),
+               commit_seconds=t["farm_commit_seconds"], setup_seconds=t["setup_seconds"],
+               fem_seconds=t["assemble_seconds"] + t["solve_seconds"],
+               checkpoint_seconds=t["checkpoint_seconds"], worker_rss_mb=t.get("farm_worker_rss_mb", 0.0))
+    row["rest_seconds"] = row["wall_seconds"] - sum(row[k] for k, _ in PARTS if k != "rest_seconds") \
+        - row["checkpoint_seconds"]
+    row["wall_over_bound"] = row["wall_seconds"] / row["stepping_bound"]
+    row["wall_over_rve_bound"] = row["wall_seconds"] / (dem / w)  # the bound as earlier versions counted it
+    row["steps_over_bound"] = (row["wall_seconds"] - row["setup_seconds"]) / row["stepping_bound"]
+    row["process_wall_over_bound"] = process_wall / row["stepping_bound"]
+    row["seconds_per_step"] = (row["wall_seconds"] - row["setup_seconds"] - row["checkpoint_seconds"]) / t["steps"]
+    print("  " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
           flush=True)
     return row
 
@@ -57,7 +88,7 @@ def main():
                     help="persistent (trials by fork), persistent-restore (scene-string restores), batch")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--batch-steps", type=int, default=3, help="steps for the (slow) batch backend")
-    ap.add_argument("--paper-steps", type=int, default=2)
+    ap.add_argument("--paper-steps", type=int, default=3)
     ap.add_argument("--plot-only", action="store_true", help="redraw farm.png from farm.csv")
     args = ap.parse_args()
     if args.plot_only:
@@ -76,9 +107,9 @@ def main():
                                  work))
     os.makedirs(RESULTS, exist_ok=True)
     path = os.path.join(RESULTS, "farm.csv")
-    if os.path.exists(path):  # keep the latest row of each case not run this time
+    if os.path.exists(path):  # keep the latest row of each case not run this time (same columns only)
         done = {r["case"] for r in rows}
-        old = [dict(r) for r in csv.DictReader(open(path)) if r["case"] not in done]
+        old = [dict(r) for r in csv.DictReader(open(path)) if r["case"] not in done and set(r) == set(rows[0])]
         rows = [{k: (float(v) if k != "case" else v) for k, v in r.items()} for r in old] + rows
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -92,19 +123,20 @@ def plot(rows, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    parts = [("dem_only_bound", "DEM stepping / workers"), ("restore_seconds", "RVE restore / workers"),
-             ("other_farm_seconds", "farm overhead (start-up, files, pipes)"), ("fem_seconds", "FEM assembly + solve")]
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(8, 3.8))
     names = [f"{r['case']}\n({int(r['steps'])} steps)" for r in rows]
     left = [0.0] * len(rows)
-    for key, label in parts:
-        vals = [r[key] / (r["workers"] if key == "restore_seconds" else 1) / r["steps"] for r in rows]
+    for key, label in PARTS:
+        vals = [max(r[key], 0.0) / r["steps"] for r in rows]
         ax.barh(names, vals, left=left, label=label)
         left = [a + b for a, b in zip(left, vals)]
     for i, r in enumerate(rows):
-        ax.plot(r["seconds_per_step"], i, "k|", ms=20)
-    ax.set_xlabel("seconds per load step (tick: measured wall; bars: split, incl. the set-up evaluation)")
-    ax.legend(fontsize=7, loc="lower right")
+        ax.plot(r["wall_seconds"] / r["steps"], i, "k|", ms=20)
+        ax.annotate(f" {r['wall_over_bound']:.2f} x bound", (r["wall_seconds"] / r["steps"], i), fontsize=7,
+                    va="center")
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds per load step, log scale (tick: the run's wall / steps; bars: its split)")
+    ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 

@@ -79,7 +79,7 @@ def _deform(dH, ns, states):
     in their angular velocities until it is taken off with ``_add_spin(states, -spin)``,
     which must happen before any further DEM step (most trials are discarded first).
     """
-    f0 = np.array(O.cell.trsf)
+    f0 = Matrix3(O.cell.trsf)  # minieigen: numpy conversions of the cell's matrices cost 0.06 ms each
     inc = np.eye(3)
     inc[:2, :2] += dH
     lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
@@ -90,8 +90,8 @@ def _deform(dH, ns, states):
     _steps(ns - 1)
     O.cell.velGrad = Matrix3.Zero
     _steps(1)                # ... the ns-th step of lgrad; the next step runs at zero rate
-    applied = np.array(O.cell.trsf) @ np.linalg.inv(f0) - np.eye(3)
-    return float(np.max(np.abs(applied - (inc - np.eye(3))))), spin
+    applied = O.cell.trsf * f0.inverse()  # I + the increment actually applied
+    return max(abs(applied[i, j] - inc[i, j]) for i in range(3) for j in range(3)), spin
 
 
 def is_scene_string(state):
