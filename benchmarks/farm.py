@@ -120,23 +120,22 @@ def main():
 
 
 def plot(rows, path):
+    """One bar per case: the split of its wall time, as shares of it; the label gives the seconds per step."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 3.8))
-    names = [f"{r['case']}\n({int(r['steps'])} steps)" for r in rows]
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    names = [f"{r['case']} ({int(r['steps'])} steps)\n{r['wall_seconds'] / r['steps']:.3g} s per step, "
+             f"{r['wall_over_bound']:.2f} x bound" for r in rows]
     left = [0.0] * len(rows)
     for key, label in PARTS:
-        vals = [max(r[key], 0.0) / r["steps"] for r in rows]
+        vals = [max(r[key], 0.0) / r["wall_seconds"] for r in rows]
         ax.barh(names, vals, left=left, label=label)
         left = [a + b for a, b in zip(left, vals)]
-    for i, r in enumerate(rows):
-        ax.plot(r["wall_seconds"] / r["steps"], i, "k|", ms=20)
-        ax.annotate(f" {r['wall_over_bound']:.2f} x bound", (r["wall_seconds"] / r["steps"], i), fontsize=7,
-                    va="center")
-    ax.set_xscale("log")
-    ax.set_xlabel("seconds per load step, log scale (tick: the run's wall / steps; bars: its split)")
-    ax.legend(fontsize=6, loc="lower right")
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of the run's wall time")
+    ax.tick_params(axis="y", labelsize=7)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
