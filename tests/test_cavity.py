@@ -119,8 +119,14 @@ def test_two_ranks_give_the_serial_cavity_response(tmp_path, cache):
     for name, mpi in (("serial", 0), ("ranks2", 2)):
         run_py(ROOT / "demos" / "cavity_inflation.py", "--out", tmp_path / name, *opts, mpi=mpi, timeout=900)
     a, b = read_csv(tmp_path / "serial" / "response.csv"), read_csv(tmp_path / "ranks2" / "response.csv")
+    assert list(a["iterations"]) == list(b["iterations"])
+    # The partitioned solve differs from the serial one at round-off (cavity pressure 1e-15 at step 0), and
+    # the DEM multiplies such differences by about 1e3 per load step (measured 1.4e-11 after step 1 and
+    # 1.1e-8 after step 2; 9e-12 and 5.1e-9 with the previous version's RVE code): the 1e-8 holds
+    # through step 1, step 2 is held to 1e-6.
     for col in ("cavity_pressure", "differential_pressure", "void_ratio", "coordination"):
-        assert np.allclose(a[col], b[col], rtol=1e-8, atol=1e-12), col
+        assert np.allclose(a[col][:2], b[col][:2], rtol=1e-8, atol=1e-12), col
+        assert np.allclose(a[col], b[col], rtol=1e-6, atol=1e-12), col
     # the ring ratio divides small strain increments (one step minus the last): round-off of the partitioned
     # gradients shows there at 1e-8 (measured 1.7e-8), so it is held to 1e-6
     assert np.allclose(a["localisation_ratio"], b["localisation_ratio"], rtol=1e-6)

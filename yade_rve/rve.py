@@ -21,27 +21,31 @@ from .exchange import STEP_INFO_KEYS
 TANGENTS = ("eq5", "perturbation")
 
 
-def matrix_root(m, n, tol=1e-18, max_terms=300):
+def matrix_root(m, n, rtol=1e-17, max_terms=300):
     """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series.
 
-    Each series stops once its terms fall below ``tol`` (a handful of terms for
-    load-step increments of order 1e-3)."""
+    Each series stops once its terms fall below ``rtol`` times its first term (the
+    increment), below the round-off of the result: a handful of terms for load-step
+    increments of order 1e-3.  (A bound relative to the identity instead would leave
+    errors of 1e-13 in the increment per DEM step, which the DEM amplifies.)"""
     a = m - np.eye(3)
-    if np.max(np.abs(a)) > 0.5:
-        raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {np.max(np.abs(a)):.3g}")
+    size = np.max(np.abs(a))
+    if size > 0.5:
+        raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {size:.3g}")
     log, p = np.zeros((3, 3)), np.eye(3)
     for k in range(1, max_terms + 1):
         p = p @ a
         term = ((-1) ** (k + 1) / k) * p
         log += term
-        if np.max(np.abs(term)) < tol:
+        if np.max(np.abs(term)) <= rtol * size:
             break
     x = log / n
+    size = np.max(np.abs(x))
     out, p = np.eye(3), np.eye(3)
     for k in range(1, max_terms + 1):
         p = p @ x / k
         out += p
-        if np.max(np.abs(p)) < tol:
+        if np.max(np.abs(p)) <= rtol * size:
             break
     return out
 

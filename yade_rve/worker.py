@@ -23,8 +23,10 @@ How a Newton iteration restarts every RVE from its converged state (procedure II
   steps them.  Each ``evaluate`` runs in a ``fork()`` of it, whose copy-on-write
   memory starts from exactly the converged scenes; the next ``evaluate`` or a
   ``revert`` discards that process (SIGKILL), a ``commit`` makes it the holder
-  (the old one exits); while it waits, it computes its trials' micro states.  Restoring costs one fork per worker per iteration (~10 ms for 16
-  400-disc RVEs) instead of ~11 ms per RVE, and committing copies nothing.  The
+  (the old one exits); while it waits, it settles its trials for a commit
+  (the cell's spin off the discs, micro states).  Restoring costs one fork per
+  worker per iteration (about 3.5 ms for 16 400-disc RVEs) instead of ~11 ms
+  per RVE, and committing copies nothing.  The
   process started by the coupling stays as a small anchor (child subreaper)
   that reaps the chain, so its pid lives as long as the worker does.
 * ``--trials restore``: one process; each RVE keeps a scene-string copy of its
