@@ -12,6 +12,8 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
   evaluation (deformation set-up, DEM steps, homogenisation; restoring excluded);
   ``stepping_seconds``, the part spent inside YADE's ``O.step()``; ``restore_seconds``;
   relaxation steps, unbalanced force ratio, error of the applied increment;
+* ``state`` (before the first load step): ``stress`` and Eq. 5 ``tangent`` of the converged
+  states as they are, no DEM step;
 * ``commit``: every RVE makes its last trial its converged state and returns
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
