@@ -96,34 +96,25 @@ MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
 
 
+def _children_files():
+    """True where Linux lists each thread's children in /proc/PID/task/TID/children."""
+    return os.path.exists(f"/proc/{os.getpid()}/task/{os.getpid()}/children")
+
+
 def _children(pid):
-    """Child pids of ``pid`` (Linux /proc/PID/task/TID/children); None where the kernel lacks that file."""
+    """Child pids of ``pid`` from /proc/PID/task/*/children ([] once it is gone)."""
     kids = []
     try:
         for tid in os.listdir(f"/proc/{pid}/task"):
             with open(f"/proc/{pid}/task/{tid}/children") as f:
                 kids += [int(x) for x in f.read().split()]
-    except FileNotFoundError:
-        return None if os.path.exists(f"/proc/{pid}") and not kids else kids
     except OSError:
         pass
     return kids
 
 
-def process_tree(pid):
-    """``pid`` and all its descendants (from /proc), parents first."""
-    tree, todo = [], [pid]
-    while todo:
-        p = todo.pop(0)
-        tree.append(p)
-        kids = _children(p)
-        if kids is None:  # no children files: scan every process's parent instead
-            return _process_tree_by_scan(pid)
-        todo += kids
-    return tree
-
-
-def _process_tree_by_scan(pid):
+def _children_by_scan():
+    """{parent pid: [child pids]} from every process's /proc/PID/stat (where the children files are missing)."""
     children = {}
     for d in os.listdir("/proc"):
         if d.isdigit():
@@ -133,11 +124,21 @@ def _process_tree_by_scan(pid):
             except (OSError, IndexError, ValueError):
                 continue
             children.setdefault(ppid, []).append(int(d))
+    return children
+
+
+def process_tree(pid):
+    """``pid`` and all its descendants (from /proc), parents first."""
+    if _children_files():
+        children_of = _children
+    else:
+        scan = _children_by_scan()
+        children_of = lambda p: scan.get(p, [])  # noqa: E731
     tree, todo = [], [pid]
     while todo:
         p = todo.pop(0)
         tree.append(p)
-        todo += children.get(p, [])
+        todo += children_of(p)
     return tree
 
 

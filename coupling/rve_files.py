@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+from yade_rve.files import fast_copy_path
+
 from .farms import ROOT, worker_env
 
 
@@ -40,7 +42,7 @@ def prepared_rve(particles, pressure, seed=1, loose=False):
     a cache entry without one is prepared again (a seed always gives the same file)."""
     kind = "loose" if loose else "dense"
     path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
-    if not (os.path.exists(path) and os.path.exists(path[: -len(".xml.bz2")] + ".scene")):
+    if not (os.path.exists(path) and os.path.exists(fast_copy_path(path))):
         yade_rve("prepare", "--particles", particles, "--pressure", pressure, "--seed", seed,
                  *(["--loose"] if loose else []), "--out", path)
     return path

@@ -27,8 +27,8 @@ def main(work):
     strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # the run speed (steps/s) is the only difference  # noqa: E731
     r["same_seed_same_file"] = strip(a) == strip(b)
     # the fast copy written by prepare gives the very bytes of the .xml.bz2; a stale one is not used
-    from yade_rve import rve as rve_module
-    fast_a, fast_b = rve_module.fast_copy_path(a), rve_module.fast_copy_path(b)
+    from yade_rve import files, rve as rve_module
+    fast_a, fast_b = files.fast_copy_path(a), files.fast_copy_path(b)
     from_copy = rve_module.scene_string(a)
     os.rename(fast_a, fast_a + ".off")
     from_xml = rve_module.scene_string(a)

@@ -33,6 +33,14 @@ def atomic_write_text(path, text):
             f.write(text)
 
 
+def fast_copy_path(path):
+    """Where the fast-loading copy of the .xml.bz2 scene ``path`` lives (``.scene`` beside it), or None.
+
+    (Written by ``yade_rve prepare``; see ``yade_rve.rve.scene_string``.)"""
+    path = os.fspath(path)
+    return path[: -len(".xml.bz2")] + ".scene" if path.endswith(".xml.bz2") else None
+
+
 def rve_file_problem(path):
     """Why ``path`` is not a usable YADE .xml.bz2 scene (missing, truncated, not YADE), or None.
 

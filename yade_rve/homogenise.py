@@ -67,7 +67,7 @@ def sliding_share():
 
     A Python loop over the contacts (about 2.4 ms for 400 discs, 8 x the rest of
     :func:`micro_state`), so it is not part of the per-step micro state: the
-    reference runs and the micro output report it."""
+    prepared RVE's summary and the micro output report it (:func:`summary`)."""
     n_real, n_slide = 0, 0
     for i in O.interactions:  # minieigen norms: numpy conversions here would cost 25x more
         if not i.isReal:

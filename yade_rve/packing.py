@@ -20,7 +20,7 @@ from .yade_env import (O, utils, Matrix3, Vector3, Bo1_Sphere_Aabb, FrictMat,
                        Law2_ScGeom_FrictPhys_CundallStrack, NewtonIntegrator,
                        PeriTriaxController)
 from . import homogenise
-from yade import pack  # after yade_env (YADE's path); only packings need it
+from yade import pack  # after yade_env (YADE's path)
 from .files import atomic_path
 
 THICKNESS = 0.1  # m, out-of-plane size of the cell and of every disc

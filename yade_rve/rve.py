@@ -16,6 +16,7 @@ import numpy as np
 from .yade_env import O, Matrix3, Vector3, utils
 from . import homogenise
 from .exchange import STEP_INFO_KEYS
+from .files import atomic_path, fast_copy_path
 
 
 TANGENTS = ("eq5", "perturbation")
@@ -108,12 +109,6 @@ _scratch = []
 FAST_COPY_MAGIC = b"femxdem-scene-1"
 
 
-def fast_copy_path(path):
-    """Where the fast-loading copy of the .xml.bz2 scene ``path`` lives (``.scene`` beside it), or None."""
-    path = str(path)
-    return path[: -len(".xml.bz2")] + ".scene" if path.endswith(".xml.bz2") else None
-
-
 def _fast_copy_header(path):
     """First line of a valid fast copy of ``path``: tied to this YADE build and to the file's SHA-256."""
     import hashlib
@@ -153,7 +148,6 @@ def write_fast_copy(path):
     """Write the fast-loading copy of the .xml.bz2 scene ``path``: the scene string YADE reads from it.
 
     Used for prepared RVEs, which every worker reads at start-up; checkpoints stay .xml.bz2 only."""
-    from .files import atomic_path
     with atomic_path(fast_copy_path(path)) as tmp:
         with open(tmp, "wb") as f:
             f.write(_fast_copy_header(path) + _load_scene_string(path))
@@ -350,7 +344,6 @@ class RVE:
 
     def save(self, path):
         """Write the converged state to ``path`` (format from its suffix, e.g. .xml.bz2)."""
-        from .files import atomic_path
         self._restore()
         with atomic_path(path) as tmp:
             O.save(tmp)

@@ -9,8 +9,7 @@ Start-up cost: ``yade.runtime`` imports IPython (about 0.3 s, a third of
 ``import yade``) only to read its version number.  No process here runs an
 interactive shell, so while YADE is imported a placeholder module carrying
 the installed IPython's version stands in for it and is removed right after:
-a later ``import IPython`` gets the real one.  ``yade.pack`` (0.1 s) is
-imported only by :mod:`yade_rve.packing`, which makes packings.
+a later ``import IPython`` gets the real one.
 """
 import importlib.util
 import os
