@@ -14,10 +14,12 @@ smooth); outer surface: constant pressure p0 (a follower load on the current
 surface, the physically right choice under updated Lagrangian: a confining
 membrane's pressure acts normal to the deformed surface); inner surface: a
 radial displacement that grows by ``inflation / steps`` per step.
-Cavity pressure, from virtual work with the radial unit field e_r, which
-satisfies both symmetry conditions: int sigma : grad e_r dx = p_c L_in - p0 L_out
+Cavity pressure, from virtual work with v = the interpolant of the radial unit
+field e_r in the displacement space, which satisfies both symmetry conditions:
+the solver's own discrete residual R(v) (internal forces minus the outer
+pressure's) is the work of the cavity wall's reactions, p_c int_inner -n . v ds
 on the current configuration, so p_c needs no nodal reactions (valid for
-serendipity dofs).  Differential pressure p_c - p0 (Pa); tension positive for
+serendipity dofs) and is consistent with the equilibrium that was solved.  Differential pressure p_c - p0 (Pa); tension positive for
 stresses, pressures positive in compression.
 
 Localisation criterion: over the Gauss points at the same radius (same element
@@ -35,7 +37,6 @@ import ufl
 from dolfinx import fem, mesh as dmesh
 from mpi4py import MPI
 
-from .quadrature import strain_voigt
 from .solver import Dirichlet, Pressure
 from .specimen import Specimen
 
@@ -121,12 +122,14 @@ class CavitySpecimen(Specimen):
     def response(self, solver):
         """Inflation (prescribed radial displacement of the cavity, m), cavity radius (m), cavity pressure
         p_c and p_c - p0 (Pa)."""
-        if not hasattr(self, "_work"):  # int sigma : grad e_r dx, compiled once
-            x = ufl.SpatialCoordinate(solver.msh)
-            e_r = x / ufl.sqrt(ufl.dot(x, x))
-            self._work = fem.form(ufl.inner(solver.q.stress, strain_voigt(e_r)) * solver.q.dx)
-        w = solver.comm.allreduce(fem.assemble_scalar(self._work), op=MPI.SUM)
-        p_c = (w + self.pressure * solver.boundary_length("outer")) / solver.boundary_length("inner")
+        if not hasattr(self, "_e_r"):  # compiled once; e_r is interpolated on the current mesh each time
+            self._e_r = fem.Function(solver.V)
+            ds, tag_of = solver.boundary_measure(["inner"])
+            n = ufl.FacetNormal(solver.msh)
+            self._wall = fem.form(-ufl.dot(n, self._e_r) * ds(tag_of["inner"]))
+        self._e_r.interpolate(lambda x: x[:2] / np.hypot(x[0], x[1]))
+        wall = solver.comm.allreduce(fem.assemble_scalar(self._wall), op=MPI.SUM)
+        p_c = solver.virtual_work(self._e_r) / wall
         u_c = solver.step_count * self.inflation / self.steps  # prescribed: whole steps only
         return dict(inflation=u_c, cavity_radius=self.r_in + u_c, cavity_pressure=p_c,
                     differential_pressure=p_c - self.pressure)

@@ -52,10 +52,22 @@ def _finite(stress, tangent):
     return bool(np.all(np.isfinite(stress)) and np.all(np.isfinite(tangent)))
 
 
-class ElasticFarm:
-    """Linear elastic plane-strain material at every Gauss point (small strain, test double).
+def polar_log(dH):
+    """Rotation R and logarithmic (Hencky) stretch log U of F = I + dH = R U, (n, 2, 2) each."""
+    F = np.eye(2) + np.asarray(dH, dtype=float).reshape(-1, 2, 2)
+    lam, vec = np.linalg.eigh(np.swapaxes(F, 1, 2) @ F)  # C = F^T F = V diag(lam) V^T
+    U_inv = vec @ (lam[:, :, None] ** -0.5 * np.swapaxes(vec, 1, 2))
+    log_u = vec @ (0.5 * np.log(lam)[:, :, None] * np.swapaxes(vec, 1, 2))
+    return F @ U_inv, log_u
 
-    stress = stress0 + C [exx, eyy, 2exy] accumulated over committed steps; E (Pa), nu.
+
+class ElasticFarm:
+    """Objective linear elastic plane-strain material at every Gauss point (test double for the FEM side).
+
+    An increment F = I + dH = R U adds C [exx, eyy, 2exy] of its Hencky strain log U to the converged
+    stress and rotates the sum by R: rigid rotations rotate the stress and strain nothing; along a
+    coaxial path (e.g. a homogeneous biaxial test) the stress is C times the total Hencky strain.
+    E (Pa), nu; ``stress0`` the initial stress [sxx, syy, sxy] (Pa).
     """
 
     def __init__(self, gps, young=1e7, poisson=0.3, stress0=(0.0, 0.0, 0.0)):
@@ -71,8 +83,12 @@ class ElasticFarm:
         return self.stress.copy(), np.broadcast_to(self.C, (len(self.gps), 3, 3)).copy()
 
     def evaluate(self, dH):
-        eps = np.stack([dH[:, 0, 0], dH[:, 1, 1], dH[:, 0, 1] + dH[:, 1, 0]], axis=1)
-        self._trial = self.stress + eps @ self.C.T
+        R, log_u = polar_log(dH)
+        eps = np.stack([log_u[:, 0, 0], log_u[:, 1, 1], 2 * log_u[:, 0, 1]], axis=1)
+        s = self.stress + eps @ self.C.T
+        t = np.stack([np.stack([s[:, 0], s[:, 2]], 1), np.stack([s[:, 2], s[:, 1]], 1)], 1)
+        t = R @ t @ np.swapaxes(R, 1, 2)
+        self._trial = np.stack([t[:, 0, 0], t[:, 1, 1], t[:, 0, 1]], axis=1)
         n = len(self.gps)
         info = {k: np.zeros(n) for k in STEP_INFO_KEYS}
         return self._trial.copy(), np.broadcast_to(self.C, (n, 3, 3)).copy(), info
@@ -244,8 +260,9 @@ class PersistentFarm:
         self.workers = [_Worker(w, log_dir, trials=trials) for w in range(nw)]
         self.restarts = [0] * nw
         self.owner = {k: i % max(nw, 1) for i, k in enumerate(self.keys)}
-        self.cost = {k: 1.0 for k in self.keys}
-        self.work = {k: 1.0 for k in self.keys}
+        self.cost = {k: 1.0 for k in self.keys}   # seconds of the last evaluation
+        self.work = {k: 0.0 for k in self.keys}   # its DEM steps (0: none yet)
+        self.asked = {k: 0.0 for k in self.keys}  # DEM steps the current evaluation asks for
         self.failures = {k: 0 for k in self.keys}
         self.timing = dict(dem_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0, commit_seconds=0.0,
                            migrate_seconds=0.0, workers=nw, restarts=0, worker_rss_mb=0.0,
@@ -267,10 +284,18 @@ class PersistentFarm:
         return {"cmd": "load", "rves": rves, "strain_per_step": self.strain_per_step,
                 "relax_tol": self.relax_tol, "tangent": self.tangent}
 
+    def _expected(self, k, kind):
+        """Seconds RVE k's part of a request is expected to take: its last measured cost, for an evaluation
+        scaled up by the DEM steps it asks for against those of the last one (a predictor after cuts, an
+        Aitken factor of 5 can ask for many times more)."""
+        if kind == "evaluate" and self.work[k] > 0:
+            return self.cost[k] * max(1.0, self.asked[k] / self.work[k])
+        return self.cost[k]
+
     def _deadline(self, w, kind):
-        """Time allowed for worker w's answer: a base plus 5 x its RVEs' last measured cost, plus, for
+        """Time allowed for worker w's answer: a base plus 5 x its RVEs' expected cost, plus, for
         requests that read or write .xml.bz2 files, FILE_SECONDS per RVE (and YADE's start-up for a load)."""
-        mine = [self.cost[k] for k in self.keys if self.owner[k] == w]
+        mine = [self._expected(k, kind) for k in self.keys if self.owner[k] == w]
         per = 0.5 if kind == "load" else 1.0
         files = FILE_SECONDS * len(mine) if kind in ("load", "save") else 0.0
         return (time.monotonic() + self.base_timeout + 5 * per * sum(mine) + files
@@ -370,6 +395,8 @@ class PersistentFarm:
     def evaluate(self, dH):
         t0 = time.perf_counter()
         self._last_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
+        for k, d in self._last_dH.items():  # the DEM steps asked for (yade_rve.rve.dem_steps_for)
+            self.asked[k] = max(np.ceil(np.max(np.abs(d)) / self.strain_per_step), 2.0)
         res = {}
         for part in self._all({w: {"cmd": "evaluate", "dH": d} for w, d in self._by_worker(list(dH)).items()},
                               "evaluate").values():

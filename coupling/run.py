@@ -145,12 +145,6 @@ def versions():
     return v
 
 
-def deviatoric_increment(dH):
-    """Deviatoric strain increment sqrt((dexx - deyy)^2 + (2 dexy)^2) of (n, 2, 2) gradients (e1 - e3)."""
-    e = 0.5 * (dH + np.swapaxes(dH, 1, 2))
-    return np.sqrt((e[:, 0, 0] - e[:, 1, 1]) ** 2 + 4 * e[:, 0, 1] ** 2)
-
-
 class FieldWriter:
     """fields.xdmf: the initial mesh, the total displacement (warp by it in ParaView) and DG0 cell fields."""
 
@@ -230,11 +224,12 @@ def run(specimen, args, title):
         drive = data.get("drive_prev")
         solver.drive_prev = drive if drive is not None and drive.size else None
         solver.step_count = first = saved["step"]
-        acc_dev, rows = data["acc_dev"], saved["rows"]
+        solver.acc_dev = acc_dev = data["acc_dev"]
+        rows = saved["rows"]
         specimen.restore(rows, acc_dev)
     else:
         first, history = 0, []
-        acc_dev = np.zeros(solver.q.n)
+        acc_dev = solver.acc_dev
         prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
         rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
                      wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
@@ -255,7 +250,7 @@ def run(specimen, args, title):
             log(f"  load step {k}" + (f"/{args.steps}" if specimen.fixed_steps else ""))
             fraction, check = specimen.control(solver)
             rep = solver.step(fraction, check)
-            acc_dev = acc_dev + deviatoric_increment(solver.q.gradient(solver.du))
+            acc_dev = solver.acc_dev  # accumulated over the step's accepted sub-steps
             micro = solver.micro
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,

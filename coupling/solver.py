@@ -1,17 +1,22 @@
 """The multiscale Newton solver: the paper's procedure II (a) to (f) on dolfinx 0.5.2.
 
 Unknown per load step: the displacement increment ``du`` from the last
-converged configuration (updated Lagrangian: the mesh is moved by the
-converged increment at the end of each step; stresses are Cauchy).  Every
-iteration sends each RVE the whole step's gradient increment d(du)/dx and
-the RVE restarts from its converged state; at convergence the trials are
-committed.  A step that does not converge is cut (halved) and retried; the
-run stops with :class:`NonConvergence` after ``max_cuts`` cuts, never
-accepting an unconverged step.  Units SI, forces per unit thickness (N/m),
-tension positive.
+converged configuration (updated Lagrangian: the mesh is the last converged
+configuration during a step and is moved by the converged increment at its
+end).  Every iteration sends each RVE the whole step's gradient increment
+dH = d(du)/dX and the RVE restarts from its converged state; the RVEs' Cauchy
+stress sigma at the end of the step enters the residual as the step's first
+Piola stress P = J sigma F^-T (F = I + dH), integrated on the last converged
+mesh, and pressures act on the current surface (Nanson: n da = J F^-T N dA),
+so that the residual is the current configuration's equilibrium.  An iterate
+with a non-finite or too large gradient (max|dH| > MAX_INCREMENT) fails the
+iteration, like a non-converging one.  At convergence the trials are committed.
+A step that does not converge is cut (halved) and retried; the run stops with
+:class:`NonConvergence` after ``max_cuts`` cuts, never accepting an
+unconverged step.  Units SI, forces per unit thickness (N/m), tension positive.
 """
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import ufl
@@ -20,7 +25,9 @@ import dolfinx.fem.petsc  # noqa: F401
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .quadrature import QuadratureMap, strain_voigt
+from .quadrature import QuadratureMap, deviatoric_increment, strain_voigt
+
+MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
 
 
 class NonConvergence(RuntimeError):
@@ -59,16 +66,9 @@ class Pressure:
 
 
 @dataclass
-class Traction:
-    """Traction vector (Pa) on boundary ``where``."""
-    where: str
-    value: tuple
-
-
-@dataclass
 class NewtonOptions:
     """Tolerances: residual relative to the internal/reaction force scale, and the last displacement
-    correction relative to the total displacement (from the start of the run)."""
+    correction relative to the (sub)step's displacement increment."""
     rtol: float = 1e-3
     utol: float = 1e-2
     max_iter: int = 15
@@ -76,7 +76,6 @@ class NewtonOptions:
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
     predictor: bool = True  # start each step from the previous step's increment (one extra RVE evaluation)
     tangent_floor: float = 1e-3  # Jacobian regularisation, x the initial mean modulus (see set_material)
-    verbose: bool = True
 
 
 @dataclass
@@ -87,7 +86,6 @@ class StepReport:
     fraction: float
     seconds: float
     cuts: int
-    history: list = field(default_factory=list)
 
 
 class MultiscaleSolver:
@@ -126,11 +124,11 @@ class MultiscaleSolver:
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         ds, tag_of = self.boundary_measure([ld.where for ld in loads] + [pl.where for pl in platens])
         n = ufl.FacetNormal(msh)
+        F = ufl.Identity(msh.geometry.dim) + ufl.grad(self.du)
+        nanson = ufl.det(F) * ufl.dot(ufl.inv(F).T, n)  # current normal x current / reference facet size
         ext = 0
-        for ld in loads:
-            tag = tag_of[ld.where]
-            t = -ld.value * n if isinstance(ld, Pressure) else ufl.as_vector(ld.value)
-            ext += ufl.inner(t, v) * ds(tag)
+        for ld in loads:  # follower pressures, on the current surface
+            ext += ufl.inner(-ld.value * nanson, v) * ds(tag_of[ld.where])
         dx = self.q.dx
         # initial stress and tangent: the converged (prepared or resumed) RVEs as they are
         stress, tangent = self.farm.converged()
@@ -149,8 +147,11 @@ class MultiscaleSolver:
         stiff = ufl.inner(ufl.dot(self.q.tangent, strain_voigt(w)), strain_voigt(v)) * dx
         if platens:
             stiff += ufl.derivative(penalty, self.du, w)
-        self.f_int = fem.form(ufl.inner(self.q.stress, strain_voigt(v)) * dx)
-        residual = ufl.inner(self.q.stress, strain_voigt(v)) * dx
+        if loads:  # the follower pressures' load stiffness
+            stiff -= ufl.derivative(ext, self.du, w)
+        internal = ufl.inner(self.q.piola, ufl.grad(v)) * dx
+        self.f_int = fem.form(internal)
+        residual = internal
         if platens:
             residual += penalty
         if loads:
@@ -172,6 +173,7 @@ class MultiscaleSolver:
         self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0)
         self.set_material(stress, tangent)
         self.stress_conv, self.tangent_conv = stress, tangent
+        self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
         self.micro = None
 
     # -- set-up helpers ---------------------------------------------------
@@ -227,6 +229,16 @@ class MultiscaleSolver:
             a = loc.array_r
             total = a[dofs[dofs < n_owned]].sum()
         return self.comm.allreduce(float(total), op=MPI.SUM)
+
+    def virtual_work(self, v):
+        """The residual (internal minus external virtual work, J/m) of the current state for the field
+        ``v`` of V: on Dirichlet boundaries, the work of the reactions on v."""
+        vec = fem.petsc.assemble_vector(self.F)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        n_owned = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+        with vec.localForm() as loc:
+            work = float(np.dot(loc.array_r[:n_owned], v.x.array[:n_owned]))
+        return self.comm.allreduce(work, op=MPI.SUM)
 
     def boundary_mean(self, where, component):
         """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
@@ -292,8 +304,9 @@ class MultiscaleSolver:
             s = max(s, e.norm())
         return max(s, 1e-30)
 
-    def set_material(self, stress, tangent):
-        """Store the RVEs' stress and tangent for the residual and the Jacobian.
+    def set_material(self, stress, tangent, dH=None):
+        """Store the RVEs' stress and tangent for the residual and the Jacobian; ``dH``, the increment the
+        stress was reached by (None: zero), makes the residual's first Piola stress.
 
         Where a Gauss point's tangent has lost its stiffness (liquefaction, contact loss: the smallest
         eigenvalue of its symmetric part below ``tangent_floor`` x the initial mean modulus), the
@@ -306,7 +319,7 @@ class MultiscaleSolver:
             lift = np.maximum(floor - lowest, 0.0)
             if np.any(lift > 0):
                 tangent = tangent + lift[:, None, None] * np.eye(3)
-        self.q.set(stress, tangent)
+        self.q.set(stress, tangent, dH)
 
     def set_dirichlet(self, fraction):
         """Set every Dirichlet increment to ``fraction`` of its per-step value (times its profile)."""
@@ -338,9 +351,11 @@ class MultiscaleSolver:
             # the previous step's increment, scaled by the ratio of the prescribed increments (negative
             # after a reversal): in a steady loading path it is close to this one
             self.du.x.array[:] = self.du_prev * scale
-            stress, tangent, info = self._evaluate()
-            self.set_material(stress, tangent)
-            evals = 1
+            if self._evaluate() is None:  # a predictor too large for the RVEs: start from zero instead
+                self.du.x.array[:] = 0.0
+                self.set_material(self.stress_conv, self.tangent_conv)
+            else:
+                evals = 1
         t0 = time.perf_counter()
         self._assemble_rhs()  # from here on b always holds the residual of the current increment
         self.timing["assemble_seconds"] += time.perf_counter() - t0
@@ -360,14 +375,20 @@ class MultiscaleSolver:
                 omega, prev = self._aitken(omega, prev)
             self._last_correction = self._norm(self.ddu.x.array)
             self.du.x.array[:] += omega * self.ddu.x.array
-            stress, tangent, info = self._evaluate()
-            self.set_material(stress, tangent)
+            evaluated = self._evaluate()
+            if evaluated is None:
+                history.append((np.inf, np.inf))
+                self.log(f"    iteration {it}: the iterate diverged (max|dH| = {self._dH_size:.3g} > "
+                         f"{MAX_INCREMENT}, or not finite): the iteration failed", flush=True)
+                break
+            stress, tangent, info = evaluated
             t0 = time.perf_counter()
             self._assemble_rhs()
             res = self.b.norm() / self._force_scale()
             self.timing["assemble_seconds"] += time.perf_counter() - t0
-            # correction relative to the total displacement u + du (the original code's ||du||/||u||)
-            corr = omega * self._last_correction / max(self._norm(self.u.x.array + self.du.x.array), 1e-30)
+            # the last correction relative to the (sub)step's increment: the step's own accuracy, which
+            # does not fade as the total displacement grows (the original code's ||du||/||u|| did)
+            corr = omega * self._last_correction / max(self._norm(self.du.x.array), 1e-30)
             steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
             history.append((res, corr))
             self.log(f"    iteration {it}: residual {res:.2e}  correction {corr:.2e}  DEM steps {steps:.0f}",
@@ -392,13 +413,22 @@ class MultiscaleSolver:
         return float(np.sqrt(self.comm.allreduce(float(np.dot(array[:n], array[:n])), op=MPI.SUM)))
 
     def _evaluate(self):
-        """The RVEs' stress, tangent and step info at the current increment (reverted on failure)."""
+        """The RVEs' stress, tangent and step info at the current increment, also stored as the material
+        (reverted on failure); None, with nothing sent, if the increment's gradient is not finite or
+        larger than MAX_INCREMENT anywhere (a diverging iterate: the iteration failed, not the RVEs)."""
+        dH = self.q.gradient(self.du)
+        size = float(np.max(np.abs(dH), initial=0.0)) if np.all(np.isfinite(dH)) else np.inf
+        self._dH_size = self.comm.allreduce(size, op=MPI.MAX)
+        if not self._dH_size <= MAX_INCREMENT:
+            return None
         self.timing["iterations"] += 1  # counts RVE evaluations
         try:
-            return self.farm.evaluate(self.q.gradient(self.du))
+            stress, tangent, info = self.farm.evaluate(dH)
         except Exception:
             self.farm.revert()
             raise
+        self.set_material(stress, tangent, dH)
+        return stress, tangent, info
 
     def _aitken(self, omega, prev):
         """Irons-Tuck (Aitken) factor for the correction ddu, from the previous raw correction.
@@ -426,12 +456,10 @@ class MultiscaleSolver:
         t0 = time.perf_counter()
         done, cuts, iters, last, redo = 0.0, 0, 0, None, 0
         target = frac = float(fraction)
-        history = []
         while done < target - 1e-12 * max(target, 1.0):
             frac = min(frac, target - done)
             ok, it, hist = self._newton(frac)
             iters += it
-            history += hist
             if not ok:
                 self.farm.revert()
                 cuts += 1
@@ -455,10 +483,13 @@ class MultiscaleSolver:
             done += frac
             last = hist[-1]
         self.step_count += 1
-        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts, history)
+        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts)
 
     def _accept(self):
-        """Commit the RVEs, accumulate the displacement, move the mesh (updated Lagrangian)."""
+        """Commit the RVEs, accumulate the displacement and the deviatoric strain (on the configuration
+        the increment was solved on), move the mesh (updated Lagrangian); the increment from the new
+        configuration is then zero, and the material's Piola stress its Cauchy stress."""
+        self.acc_dev = self.acc_dev + deviatoric_increment(self.q.gradient(self.du))
         self.micro = self.farm.commit()
         self.stress_conv, self.tangent_conv = self._last
         self.u.x.array[:] += self.du.x.array
@@ -468,6 +499,8 @@ class MultiscaleSolver:
         d = self._move.x.array.reshape(-1, 2)
         ok = self._geometry_dofs >= 0
         x[ok, :2] += d[self._geometry_dofs[ok], :2]
+        self.du.x.array[:] = 0.0
+        self.set_material(self.stress_conv, self.tangent_conv)
 
     def close(self):
         self.farm.close()

@@ -1,8 +1,18 @@
-"""FEM-side check run serially or under mpirun: the Newton loop on a linear elastic quadrature material.
+"""FEM-side checks with the objective elastic test double, run serially or under mpirun.
 
-Usage: elastic_check.py [FAMILY DEGREE QDEGREE] (default CG 1 2: Q1 with 2x2 Gauss points).
-Prints (rank 0) a JSON line: iterations of one load step, max |du - du_UFL|, the
-Gauss-point identities with their physical coordinates, and the top reaction.
+Usage: elastic_check.py CHECK [FAMILY DEGREE QDEGREE]  (default CG 1 2: Q1 with 2x2 Gauss points)
+
+* ``biaxial``: 3 steps of the homogeneous biaxial test (smooth platens, follower side pressure): the
+  measured lateral strain and top force against the closed form (below);
+* ``rotation``: a pre-stressed block turned rigidly by 30 degrees in 10 steps (bottom edge prescribed,
+  the other edges under their pressures, which turn with them): Cauchy stress, displacement, residuals;
+* ``cuts``: one step of 60 % compression, whose first iterate (max|dH| = 0.6) must fail and cut the step:
+  the accumulated deviatoric strain against the sum over the two sub-steps.
+
+Closed form: the test double, pre-stressed to -p I, gives sigma = -p I + C log(U) along a coaxial path,
+so with the side pressure p on the current faces the Hencky strains satisfy (lam + 2 mu) ex + lam ey = 0,
+with ey = log(h / H), and syy = -p + lam ex + (lam + 2 mu) ey.
+Prints (rank 0) one JSON line ``RESULT {...}`` of measured and expected values; the test asserts.
 """
 import json
 import os
@@ -12,42 +22,105 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import ufl  # noqa: E402
-from dolfinx import fem  # noqa: E402
-import dolfinx.fem.petsc  # noqa: E402,F401
 from mpi4py import MPI  # noqa: E402
 
 from coupling.farms import ElasticFarm  # noqa: E402
-from coupling.quadrature import strain_voigt  # noqa: E402
-from coupling.solver import MultiscaleSolver, NewtonOptions  # noqa: E402
-from coupling.specimen import BiaxialSpecimen  # noqa: E402
+from coupling.solver import Dirichlet, MultiscaleSolver, NewtonOptions, Pressure  # noqa: E402
+from coupling.specimen import BiaxialSpecimen, rectangle_edges, rectangle_mesh  # noqa: E402
 
 comm = MPI.COMM_WORLD
-family, degree, qdegree = (sys.argv[1], int(sys.argv[2]), int(sys.argv[3])) if len(sys.argv) > 3 else ("CG", 1, 2)
-spec = BiaxialSpecimen(nx=4, ny=6, pressure=2e4, strain_per_step=1e-3)
-solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, 1e7, 0.3),
-                          spec.dirichlet(), spec.loads(), element=(family, degree), qdegree=qdegree,
-                          options=NewtonOptions(), log=lambda *a, **k: None)
-# the same problem written in UFL, solved on the same (initial) mesh
-solver.set_dirichlet(1.0)
-C = ufl.as_matrix(solver.farm.C.tolist())
-V = solver.V
-u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
-n = ufl.FacetNormal(solver.msh)
-ds, tag_of = solver.boundary_measure(["left", "right"])
-L = sum(ufl.inner(-spec.pressure * n, v) * ds(tag_of[w]) for w in ("left", "right"))
-ref = fem.petsc.LinearProblem(ufl.inner(ufl.dot(C, strain_voigt(u)), strain_voigt(v)) * solver.q.dx, L,
-                              bcs=solver.bcs, petsc_options={"ksp_type": "preonly", "pc_type": "lu",
-                                                             "pc_factor_mat_solver_type": "mumps"}).solve()
-# physical coordinates of the owned Gauss points, to identify them across rank counts
-xg = fem.Expression(ufl.SpatialCoordinate(solver.msh), solver.q.points).eval(solver.q.cells).reshape(-1, 2)
-rep = solver.step()
-n_own = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
-err = comm.allreduce(float(np.abs(solver.du.x.array[:n_own] - ref.x.array[:n_own]).max()), op=MPI.MAX)
-scale = comm.allreduce(float(np.abs(ref.x.array[:n_own]).max()), op=MPI.MAX)
-gps = comm.gather(np.column_stack([solver.q.gps, xg]).tolist(), root=0)
-top = solver.boundary_force("top", 1)
-solver.close()
+check = sys.argv[1]
+family, degree, qdegree = (sys.argv[2], int(sys.argv[3]), int(sys.argv[4])) if len(sys.argv) > 4 else ("CG", 1, 2)
+E, NU = 1e7, 0.3
+LAM, MU = E * NU / ((1 + NU) * (1 - 2 * NU)), E / (2 * (1 + NU))
+TIGHT = NewtonOptions(rtol=1e-11, utol=1e-9, max_iter=40)
+
+
+def lateral_closed_form(ey, p):
+    """Hencky lateral strain and Cauchy axial stress (Pa) of the homogeneous biaxial state with axial Hencky
+    strain ey, from the isotropic pre-stress -p held by the side pressure p."""
+    ex = -LAM * ey / (LAM + 2 * MU)
+    return ex, -p + LAM * ex + (LAM + 2 * MU) * ey
+
+
+def gathered(a):
+    parts = comm.gather(np.asarray(a), root=0)
+    return np.concatenate(parts).tolist() if comm.rank == 0 else None
+
+
+def biaxial():
+    spec = BiaxialSpecimen(nx=4, ny=6, pressure=2e4, strain_per_step=1e-3)
+    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, E, NU, (-2e4, -2e4, 0.0)),
+                              spec.dirichlet(), spec.loads(), element=(family, degree), qdegree=qdegree,
+                              options=TIGHT, log=lambda *a, **k: None)
+    rows = []
+    for _ in range(3):
+        rep = solver.step()
+        r = spec.response(solver)
+        ex, syy = lateral_closed_form(np.log(1 + r["axial_strain"]), spec.pressure)
+        rows.append(dict(iterations=rep.iterations, residual=rep.residual, axial=r["axial_strain"],
+                         lateral=r["lateral_strain"], lateral_exact=np.expm1(ex),
+                         top=solver.boundary_force("top", 1), top_exact=syy * spec.width * np.exp(ex),
+                         sxx=r["sxx"], syy=r["syy"], syy_exact=syy))
+    gps = gathered(np.column_stack([solver.q.gps, solver.q.coordinates()]))
+    solver.close()
+    return dict(rows=rows, nq=solver.q.nq, gps=gps)
+
+
+def rotation():
+    """Pre-stress diag(-p1, -p2) held by pressures p1 on the sides and p2 on the top; bottom turned rigidly."""
+    W, H, p1, p2, steps, total = 0.05, 0.1, 2e5, 1e5, 10, np.radians(30.0)
+    th = total / steps
+    c, s = np.cos(th), np.sin(th)
+    edges = rectangle_edges(W, H)
+    bcs = [Dirichlet("bottom", 0, 1.0, profile=lambda x: (c - 1) * x[0] - s * x[1]),
+           Dirichlet("bottom", 1, 1.0, profile=lambda x: s * x[0] + (c - 1) * x[1])]
+    loads = [Pressure("left", p1), Pressure("right", p1), Pressure("top", p2)]
+    solver = MultiscaleSolver(rectangle_mesh(comm, W, H, 2, 3), edges,
+                              lambda gps: ElasticFarm(gps, E, NU, (-p1, -p2, 0.0)), bcs, loads,
+                              element=(family, degree), qdegree=qdegree, options=TIGHT, log=lambda *a, **k: None)
+    x0 = solver.msh.geometry.x[:, :2].copy()
+    residuals = []
+    for _ in range(steps):
+        residuals.append(solver.step().residual)
+    R = np.array([[np.cos(total), -np.sin(total)], [np.sin(total), np.cos(total)]])
+    expected = R @ np.diag([-p1, -p2]) @ R.T
+    sig = solver.stress_conv
+    stress_err = np.abs(np.column_stack([sig[:, 0] - expected[0, 0], sig[:, 1] - expected[1, 1],
+                                         sig[:, 2] - expected[0, 1]])).max(initial=0.0) / p1
+    moved = solver.msh.geometry.x[:, :2]
+    disp_err = np.abs(moved - x0 @ R.T).max(initial=0.0) / H
+    # the bottom's reaction: the force the rotated pre-stress exerts on the turned bottom edge
+    n_bottom = R @ np.array([0.0, -1.0])
+    force = np.array([solver.boundary_force("bottom", i) for i in (0, 1)])
+    force_exact = expected @ n_bottom * W
+    solver.close()
+    return dict(residuals=residuals, stress_err=comm.allreduce(stress_err, op=MPI.MAX),
+                disp_err=comm.allreduce(disp_err, op=MPI.MAX), bottom_force=force.tolist(),
+                bottom_force_exact=force_exact.tolist())
+
+
+def cuts():
+    """60 % compression in one step, no side pressure: the first iterate fails, the step is cut once."""
+    spec = BiaxialSpecimen(nx=2, ny=2, pressure=0.0, strain_per_step=0.6)
+    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, E, NU),
+                              spec.dirichlet(), [], element=(family, degree), qdegree=qdegree,
+                              options=TIGHT, log=print if comm.rank == 0 else (lambda *a, **k: None))
+    rep = solver.step()
+    r = spec.response(solver)
+    # closed form of the two sub-steps (heights 0.7 H and 0.4 H), small-strain deviatoric increments
+    h = np.array([1.0, 0.7, 0.4])
+    w = np.exp(-LAM / (LAM + 2 * MU) * np.log(h))
+    expected = np.sum(np.abs((w[1:] / w[:-1] - 1) - (h[1:] / h[:-1] - 1)))
+    acc = solver.acc_dev
+    out = dict(cuts=rep.cuts, axial=r["axial_strain"], lateral=r["lateral_strain"], lateral_exact=w[-1] - 1,
+               acc_dev_min=comm.allreduce(float(acc.min()), op=MPI.MIN),
+               acc_dev_max=comm.allreduce(float(acc.max()), op=MPI.MAX), acc_dev_expected=float(expected),
+               evaluations=solver.timing["iterations"])
+    solver.close()
+    return out
+
+
+result = {"biaxial": biaxial, "rotation": rotation, "cuts": cuts}[check]()
 if comm.rank == 0:
-    print("RESULT " + json.dumps(dict(iterations=rep.iterations, err=err, scale=scale, top=top, nq=solver.q.nq,
-                                      gps=[g for part in gps for g in part])))
+    print("RESULT " + json.dumps(result))

@@ -80,13 +80,20 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
     solver.close()
 
 
+@pytest.mark.slow
 def test_short_multiscale_cavity_run(tmp_path, cache):
     from coupling.run import read_csv
     out = tmp_path / "cavity"
     log = run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
                  "--steps", 3, "--inflation", 0.0006, timeout=900)
-    assert "localis" in log
     r = read_csv(out / "response.csv")
+    # the localisation flag follows the ring ratio: set from the first step whose ratio exceeds 2
+    ratio = r["localisation_ratio"]
+    assert ratio[0] == 1.0 and np.all(np.isfinite(ratio)) and np.all(ratio >= 1.0)
+    flag = np.maximum.accumulate(ratio > 2.0).astype(float)
+    assert np.array_equal(r["localised"], flag)
+    if flag.any():
+        assert f"localised since step {int(r['step'][np.argmax(flag)])}" in log
     # starts at the outer pressure (differential zero) and rises as the cavity is pushed out
     assert abs(r["differential_pressure"][0]) < 0.02 * 1e5
     assert np.all(np.diff(r["differential_pressure"]) > 0) and r["differential_pressure"][-1] > 0.05e5
@@ -112,6 +119,7 @@ def test_bad_cavity_options_exit_2_naming_the_input(tmp_path, opts, name):
     assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), p.stderr
 
 
+@pytest.mark.slow
 def test_two_ranks_give_the_serial_cavity_response(tmp_path, cache):
     """Nine-node geometry with serendipity dofs, partitioned over 2 MPI ranks: the serial response."""
     from coupling.run import read_csv

@@ -10,34 +10,67 @@ from conftest import ENV, PY, ROOT, paraview_fields, run_py
 from coupling.run import read_csv
 
 
-def elastic(*element, mpi=0):
-    out = run_py(ROOT / "tests" / "elastic_check.py", *element, mpi=mpi)
+def elastic(check, *element, mpi=0):
+    out = run_py(ROOT / "tests" / "elastic_check.py", check, *element, mpi=mpi)
     return json.loads([l for l in out.splitlines() if l.startswith("RESULT ")][-1][7:])
 
 
 @pytest.fixture(scope="module")
 def elastic_runs():
-    return elastic(), elastic(mpi=2)
+    return elastic("biaxial"), elastic("biaxial", mpi=2)
 
 
-def test_linear_elastic_newton_one_iteration_matches_ufl(elastic_runs):
+def _closed_form_holds(r):
+    for row in r["rows"]:
+        assert row["residual"] < 1e-10
+        assert abs(row["lateral"] - row["lateral_exact"]) < 1e-9 * abs(row["lateral_exact"])
+        assert abs(row["top"] - row["top_exact"]) < 1e-9 * abs(row["top_exact"])
+        assert abs(row["sxx"] + 2e4) < 1e-9 * 2e4  # the follower side pressure, on the current faces
+
+
+def test_homogeneous_biaxial_matches_the_closed_form_on_1_and_2_ranks(elastic_runs):
+    """Follower side pressure, updated mesh and the objective test double: the homogeneous solution
+    (in every element's space) to 1e-9, three steps, serial and partitioned."""
     for r in elastic_runs:
-        assert r["iterations"] == 1
-        assert r["err"] < 1e-10 * r["scale"]
-    assert abs(elastic_runs[0]["top"] - elastic_runs[1]["top"]) < 1e-9 * abs(elastic_runs[0]["top"])
+        _closed_form_holds(r)
+    assert [x["top"] for x in elastic_runs[0]["rows"]] == pytest.approx([x["top"] for x in elastic_runs[1]["rows"]],
+                                                                        rel=1e-10)
 
 
 @pytest.mark.parametrize("element,nq", [(("CG", 2, 4), 9), (("S", 2, 3), 4)])
 def test_quadratic_elements_with_matching_rules(element, nq):
-    r = elastic(*element)
-    assert r["iterations"] == 1 and r["err"] < 1e-10 * r["scale"] and r["nq"] == nq
+    r = elastic("biaxial", *element)
+    assert r["nq"] == nq
+    _closed_form_holds(r)
+
+
+def test_rigid_rotation_keeps_the_rotated_prestress_with_zero_residual():
+    """A block pre-stressed to diag(-2e5, -1e5) Pa turned by 30 degrees in 10 steps: the first Piola stress
+    on the last converged mesh and the follower pressures keep it in equilibrium as a rigid body.  (The
+    previous formulation, Cauchy stress and pressures on the last converged mesh, gave 2.7 % stress and
+    9 % bottom-force errors here.)"""
+    r = elastic("rotation")
+    assert max(r["residuals"]) < 1e-10
+    assert r["stress_err"] < 1e-9 and r["disp_err"] < 1e-9
+    assert np.allclose(r["bottom_force"], r["bottom_force_exact"], rtol=1e-8, atol=1e-6)
+
+
+def test_a_diverging_iterate_cuts_the_step_and_the_strain_sums_its_substeps():
+    """60 % compression in one step: the first iterate (max|dH| = 0.6) fails the iteration without reaching
+    the material, the step is cut in two, and the accumulated deviatoric strain is the sum of the two
+    sub-steps' increments, each on the configuration it was solved on (closed form)."""
+    r = elastic("cuts")
+    assert r["cuts"] == 1 and abs(r["axial"] + 0.6) < 1e-12
+    assert abs(r["lateral"] - r["lateral_exact"]) < 1e-9
+    assert abs(r["acc_dev_min"] - r["acc_dev_expected"]) < 1e-9 * r["acc_dev_expected"]
+    assert abs(r["acc_dev_max"] - r["acc_dev_expected"]) < 1e-9 * r["acc_dev_expected"]
 
 
 def test_gauss_point_ids_stable_across_rank_counts(elastic_runs):
     serial, par = ({(int(c), int(k)): (x, y) for c, k, x, y in r["gps"]} for r in elastic_runs)
     assert len(serial) == 4 * 6 * 4 and set(serial) == set(par)
     assert all(np.allclose(serial[g], par[g], atol=1e-12) for g in serial)
-    again = {(int(c), int(k)): (x, y) for c, k, x, y in elastic()["gps"]}
+    again = {(int(c), int(k)): (x, y) for c, k, x, y in elastic("biaxial")["gps"]}
     assert again == serial
 
 
@@ -53,6 +86,7 @@ def short_run(tmp_path_factory, cache):
     return out, log
 
 
+@pytest.mark.slow
 def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     out, log = short_run
     r = read_csv(out / "response.csv")
@@ -71,6 +105,7 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
 
 
+@pytest.mark.slow
 def test_fields_xdmf_reads_back_as_cell_data(short_run):
     import meshio
     out, _ = short_run
@@ -87,6 +122,7 @@ def test_fields_xdmf_reads_back_as_cell_data(short_run):
     assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
 
 
+@pytest.mark.slow
 def test_batch_backend_matches_persistent(tmp_path, cache):
     """yade-batch jobs, persistent workers forking their trials (default) and restoring scene strings agree."""
     runs = {}
@@ -102,8 +138,11 @@ def test_batch_backend_matches_persistent(tmp_path, cache):
                 assert np.allclose(a[col], runs[other][col], rtol=1e-9, atol=1e-12, equal_nan=True), (other, col)
 
 
+@pytest.mark.slow
 def test_single_element_matches_pure_dem(tmp_path, cache):
-    log = demo("single_element.py", tmp_path / "se", "--steps", "10", "--strain-per-step", "1e-3")
+    """The floor: to 3 % axial strain, past the peak, q/p RMS <= 2 % and volumetric strain within 0.1 %
+    of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero)."""
+    log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3")
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
     from coupling.compare import deviations
     rms, dev_ev = deviations(ms, ref)
@@ -151,6 +190,7 @@ def test_existing_output_is_not_overwritten(tmp_path):
     assert (out / "response.csv").read_text() == "precious\n"
 
 
+@pytest.mark.slow
 def test_two_ranks_give_the_serial_response(tmp_path, cache):
     runs = []
     for n in (1, 2):
@@ -167,6 +207,7 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
         assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12), col
 
 
+@pytest.mark.slow
 def test_the_same_run_repeats_exactly(tmp_path, cache):
     """RVE migrations between workers follow DEM step counts, not timings: a run repeats bit for bit."""
     opts = ("--particles", 60, "--steps", 6, "--strain-per-step", 2e-3, "--no-reference", "--no-micro")

@@ -9,6 +9,7 @@ from coupling.run import read_csv
 DEMO = ROOT / "demos" / "cyclic_simple_shear.py"
 
 
+@pytest.mark.slow
 def test_stress_controlled_run_reverses_at_the_amplitude(tmp_path, cache):
     out = tmp_path / "cyc"
     log = run_py(DEMO, "--out", out, "--mesh", 2, 2, "--amplitude", 2e4, "--cycles", 1, "--strain-per-step", 2e-3,
@@ -27,9 +28,11 @@ def test_stress_controlled_run_reverses_at_the_amplitude(tmp_path, cache):
     assert np.max(np.abs(r["shear_strain"])) < 0.5                 # finite, not running away
     # the rigid top platen carries the normal stress
     assert np.max(np.abs(r["normal_stress"] + 1e5)) < 0.03e5
-    assert "no liquefaction" in log
+    # no liquefaction: p stays above 5 % of its initial value and the run says none happened
+    assert r["p"].min() > 0.05 * r["p"][0] and r["liquefied"].max() == 0 and "liquefied since" not in log
 
 
+@pytest.mark.slow
 def test_constant_volume_run_holds_the_top_and_mean_stress_falls(tmp_path, cache):
     out = tmp_path / "cv"
     log = run_py(DEMO, "--out", out, "--mesh", 2, 2, "--constant-volume", "--strain-amplitude", 0.02, "--cycles", 2,
@@ -42,9 +45,14 @@ def test_constant_volume_run_holds_the_top_and_mean_stress_falls(tmp_path, cache
     p_turn = r["p"][turns]
     # cycle by cycle, the mean stress at the same turning point is lower (contractive loose packing)
     assert p_turn[2] < p_turn[0] and p_turn[3] < p_turn[1] and r["p"][-1] < 0.9 * r["p"][0], p_turn
-    assert "liquefaction" in log
+    # the liquefied flag follows p: set from the first step with p below 5 % of its initial value
+    below = np.maximum.accumulate(r["p"] < 0.05 * r["p"][0]).astype(float)
+    assert np.array_equal(r["liquefied"], below)
+    if below.any():
+        assert f"liquefied since step {int(r['step'][np.argmax(below)])}" in log
 
 
+@pytest.mark.slow
 def test_single_element_cyclic_agrees_with_pure_dem(tmp_path, cache):
     """Constant volume, one cycle of 2 %: the multiscale element must agree with the pure-DEM test of its
     RVE as closely as two pure-DEM runs agree that differ only in the DEM rate (1e-5 and 9e-6 per step)."""

@@ -39,6 +39,7 @@ def same(a, b, skip=("wall_seconds",)):
             assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12), col
 
 
+@pytest.mark.slow
 # evaluation 10 of Gauss point (0, 1) is in load step 3 (4 + 4 iterations before it)
 @pytest.mark.parametrize("kind", ["kill", "segv", "exit", "hang", "garble", "nan"])
 def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
@@ -48,6 +49,7 @@ def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
     same(clean, read_csv(tmp_path / "o" / "response.csv"))
 
 
+@pytest.mark.slow
 def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
     p = run(tmp_path / "o", fault="exit 0 2 10 always")
     assert p.returncode == 4
@@ -58,6 +60,7 @@ def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
     assert list(read_csv(tmp_path / "o" / "response.csv")["step"]) == [0, 1, 2]       # rows kept
 
 
+@pytest.mark.slow
 def test_batch_job_fault_is_retried(tmp_path, clean):
     p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")  # its first job: the initial state
     assert p.returncode == 0, p.stdout[-3000:]
@@ -74,6 +77,7 @@ RESUMABLE = {  # demo -> options of a short run with a checkpoint at step 2
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("demo", sorted(RESUMABLE))
 def test_killed_run_resumes_to_the_same_response(tmp_path, cache, demo):
     opts = RESUMABLE[demo]

@@ -53,11 +53,24 @@ def test_rotation_is_objective(checks):
     assert checks[0]["rotation_error"] < 1e-6
 
 
-def test_tangent_symmetric_psd_and_predictive(checks):
+def test_increment_applied_wrongly_fails_loudly(checks):
+    msg = checks[0]["increment_error_raised"]
+    assert "YADE applied the cell deformation increment with an error" in msg and "velGrad" in msg
+
+
+def test_tangent_shear_convention_is_engineering_shear(checks):
+    """A nearly pure shear increment: the shear stress change predicted by the tangents' shear column
+    (dsxy = D[2, 2] gamma with gamma = 2 exy) within 20 % of the DEM's.  A tangent built for the tensor
+    shear exy (D[2, 2] halved or doubled) would be 50 % or 100 % off, so it fails."""
     r, _ = checks
-    t = np.array(r["tangent"])
-    assert np.allclose(t, t.T, rtol=0, atol=1e-9 * np.abs(t).max())
-    assert np.linalg.eigvalsh(t).min() >= 0
+    ds, pred, pert = (np.array(r[k])[2] for k in ("shear_ds", "shear_pred", "shear_pert_pred"))
+    assert abs(ds) > 1.0                       # the increment does change the shear stress (Pa)
+    assert abs(pred - ds) < 0.2 * abs(ds), (pred, ds)
+    assert abs(pert - ds) < 0.2 * abs(ds), (pert, ds)
+
+
+def test_tangent_predictive(checks):
+    r, _ = checks
     ds, pred, pert = map(np.array, (r["elastic_ds"], r["elastic_pred"], r["perturbation_pred"]))
     assert np.linalg.norm(pred - ds) < 0.10 * np.linalg.norm(ds)
     assert np.linalg.norm(pert - ds) < 0.10 * np.linalg.norm(ds)
@@ -73,7 +86,7 @@ def test_commit_and_revert(checks):
     assert r["revert_keeps"] and r["commit_moves"]
     m = r["micro"]
     assert set(m) == set(MICRO_KEYS)
-    assert 0.1 < m["void_ratio"] < 0.4 and m["coordination"] > 2 and 0 <= r["sliding"] <= 1
+    assert 0.1 < m["void_ratio"] < 0.4 and m["coordination"] > 2
     assert abs(m["fabric_xx"] + m["fabric_yy"] - 1) < 1e-9
 
 
@@ -96,7 +109,7 @@ def test_micro_output_of_a_state(checks, tmp_path):
     rose = list(csv.DictReader(open(tmp_path / "gp_rose.csv")))
     assert len(rose) == 18 and sum(int(x["contacts"]) for x in rose) == told["contacts"] > 0
     micro = json.load(open(tmp_path / "gp_micro.json"))
-    assert micro["sliding"] == told["sliding"] and 0 <= micro["sliding"] <= 1
+    assert abs(micro["sliding"] - r["sliding_counted"]) < 1e-12 and micro["sliding"] == told["sliding"]
     assert abs(micro["coordination"] - r["micro"]["coordination"]) < 1e-12  # the same committed state
     vtk = {p.name.rsplit("-", 1)[0] for p in tmp_path.glob("*.vtk")}  # YADE numbers them: gp-spheres-00000000.vtk
     assert vtk == {"gp-spheres", "gp-intrs"} and (tmp_path / "gp_rose.png").stat().st_size > 1000

@@ -3,6 +3,8 @@ import os
 import subprocess
 import time
 
+import pytest
+
 from conftest import ENV, PY, ROOT
 
 
@@ -55,6 +57,7 @@ def is_loopback(hexaddr):
     return hexaddr == "00000000000000000000000001000000"
 
 
+@pytest.mark.slow
 def test_default_run_listens_on_no_external_interface(tmp_path, cache):
     p = subprocess.Popen([PY, str(ROOT / "demos" / "single_element.py"), "--out", str(tmp_path / "o"),
                           "--particles", "60", "--steps", "6", "--strain-per-step", "2e-3", "--no-reference"],

@@ -78,6 +78,25 @@ def main(work):
     r["elastic_pred"] = (d_conv @ de).tolist()
     r["perturbation_pred"] = (rve.perturbation_tangent(1e-6) @ de).tolist()
     r["elastic_tangent"] = d_conv.tolist()
+    # the shear convention [exx, eyy, gamma = 2 exy]: a nearly pure shear increment (gamma = 4e-6) against
+    # the shear column of the Eq. 5 and perturbation tangents
+    g = 4e-6
+    shear = np.array([[1e-8, g / 2], [g / 2, -1e-8]])
+    de_shear = np.array([1e-8, -1e-8, g])
+    r["shear_ds"] = (rve.apply(shear)[0] - s_conv).tolist()
+    r["shear_pred"] = (d_conv @ de_shear).tolist()
+    r["shear_pert_pred"] = (rve.perturbation_tangent(1e-6) @ de_shear).tolist()
+    # a YADE build that integrated the cell's velocity gradient differently (here: a root off by 1e-6)
+    from yade_rve import rve as rve_mod
+    true_root = rve_mod.matrix_root
+    rve_mod.matrix_root = lambda m, n: true_root(m, n) + 1e-6 * (true_root(m, n) - np.eye(3))
+    try:
+        rve.apply(dh * 100)
+        r["increment_error_raised"] = ""
+    except rve_mod.IncrementError as e:
+        r["increment_error_raised"] = str(e)
+    finally:
+        rve_mod.matrix_root = true_root
     # the coupling's perturbation-tangent option: finite differences at the trial, which it keeps
     trial = RVE(big, tangent="perturbation", perturbation=1e-6)
     st, tt, _ = trial.apply(dh)
@@ -95,7 +114,11 @@ def main(work):
     rve.apply(dH)
     micro = rve.commit()
     r["micro"] = micro
-    r["sliding"] = homogenise.sliding_share()
+    # sliding share counted here from the contacts' forces and friction angle (numpy, not minieigen)
+    real = [i for i in O.interactions if i.isReal]
+    at_limit = [np.linalg.norm(np.array(i.phys.shearForce)) >= (1 - 1e-6) * np.tan(O.materials[0].frictionAngle)
+                * np.linalg.norm(np.array(i.phys.normalForce)) for i in real]
+    r["sliding_counted"] = float(np.mean(at_limit)) if real else 0.0
     r["commit_moves"] = bool(np.allclose(rve.current_stress(), s1, rtol=1e-12, atol=0))
     # save to xml.bz2 and step in memory; the test steps the file in another process
     rve.save(os.path.join(work, "committed.xml.bz2"))

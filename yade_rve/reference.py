@@ -3,7 +3,9 @@
 Each test drives the periodic cell through its velocity gradient with some
 components strain-controlled (at the coupling's DEM rate, ``strain_per_step``
 per DEM step) and some stress-controlled by a servo that uses the RVE's
-Eq. 5 tangent.  Strains are engineering, from the cell's deformation gradient
+Eq. 5 tangent.  The kinematics are the coupled RVE's (:func:`yade_rve.rve._deform`):
+the discs carry the cell's spin (the skew part of the velocity gradient) in
+their angular velocities exactly while the cell turns at that rate.  Strains are engineering, from the cell's deformation gradient
 F (exx = Fxx - 1, eyy = Fyy - 1, gamma = Fxy, ev = det F - 1); stresses in Pa;
 tension positive throughout.  p = -(sxx + syy)/2 (positive in compression),
 q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).
@@ -17,6 +19,7 @@ import numpy as np
 from .yade_env import O, Matrix3, utils
 from . import homogenise
 from .files import atomic_path
+from .rve import _add_spin
 
 COLUMNS = ("axial_strain", "lateral_strain", "volumetric_strain", "shear_strain", "sxx", "syy", "sxy",
            "p", "q", "void_ratio", "dem_steps")
@@ -46,6 +49,8 @@ class MixedControl:
         self.gain = gain
         self.f_start = np.array(O.cell.trsf)
         self.steps = 0
+        self.states = [b.state for b in O.bodies]
+        self.spin = 0.0  # the cell's spin (rad/s) now on the discs
 
     def strains(self):
         f = np.array(O.cell.trsf) @ np.linalg.inv(self.f_start)
@@ -67,7 +72,11 @@ class MixedControl:
             inc *= self.rate / peak
         lg = inc / O.dt
         O.cell.velGrad = Matrix3(*lg.ravel())
-        for _ in range(self.chunk):
+        O.step()  # still at the previous rate (YADE's one-step lag), with its spin on the discs
+        spin = 0.5 * (lg[1, 0] - lg[0, 1])
+        _add_spin(self.states, spin - self.spin)  # the discs turn with the cell, as in the coupled RVE
+        self.spin = spin
+        for _ in range(self.chunk - 1):
             O.step()
         self.steps += self.chunk
 

@@ -20,6 +20,24 @@ from .files import atomic_path, fast_copy_path
 
 
 TANGENTS = ("eq5", "perturbation")
+INCREMENT_RTOL = 1e-9  # largest error of the applied increment, relative to max|dH| (measured: ~1e-13)
+
+
+class IncrementError(RuntimeError):
+    """YADE applied a deformation increment other than the one asked for (see RVE.apply)."""
+
+
+def check_increment(error, dH, steps):
+    """Raise IncrementError if ``error`` (max abs difference between the applied and the asked increment
+    I + dH) exceeds INCREMENT_RTOL x max|dH| plus the round-off of ``steps`` products of near-unit matrices
+    (1e-15 each; a lagging or missing step would be off by max|dH| / steps instead)."""
+    size = float(np.max(np.abs(dH)))
+    if not error <= INCREMENT_RTOL * size + 1e-15 * (steps + 1):
+        raise IncrementError(
+            f"YADE applied the cell deformation increment with an error of {error:.3g} (max|dH| = {size:.3g}, "
+            f"allowed {INCREMENT_RTOL:g} relative): this YADE build does not integrate O.cell.velGrad as "
+            "yade_rve.rve._deform assumes (one-step lag, trsf <- (I + dt L) trsf), so its RVE results would "
+            "be wrong")
 
 
 def matrix_root(m, n, rtol=1e-17, max_terms=300):
@@ -246,6 +264,7 @@ class RVE:
         steps0, stepping0 = O.iter, _stepping[0]
         ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
         err, self._spin = _deform(dH, ns, self._body_states())
+        check_increment(err, dH, ns)
         relax_steps = 0
         if self.relax_tol is not None:
             self._stop_spin()
