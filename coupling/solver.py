@@ -68,7 +68,7 @@ class Pressure:
 @dataclass
 class NewtonOptions:
     """Tolerances: residual relative to the internal/reaction force scale, and the last displacement
-    correction relative to the (sub)step's displacement increment."""
+    correction relative to the load step's displacement increment (a sub-step's increment / its fraction)."""
     rtol: float = 1e-3
     utol: float = 1e-2
     max_iter: int = 15
@@ -386,9 +386,10 @@ class MultiscaleSolver:
             self._assemble_rhs()
             res = self.b.norm() / self._force_scale()
             self.timing["assemble_seconds"] += time.perf_counter() - t0
-            # the last correction relative to the (sub)step's increment: the step's own accuracy, which
-            # does not fade as the total displacement grows (the original code's ||du||/||u|| did)
-            corr = omega * self._last_correction / max(self._norm(self.du.x.array), 1e-30)
+            # the last correction relative to the load step's increment (this (sub)step's, scaled to a whole
+            # step): the same displacement accuracy for every step, cut or not, all through the run (the
+            # original code's ||du||/||u|| fades as the total displacement grows)
+            corr = omega * self._last_correction * fraction / max(self._norm(self.du.x.array), 1e-30)
             steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
             history.append((res, corr))
             self.log(f"    iteration {it}: residual {res:.2e}  correction {corr:.2e}  DEM steps {steps:.0f}",

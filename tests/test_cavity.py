@@ -58,7 +58,9 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
                               log=lambda *a, **k: None)
     x0 = solver.msh.geometry.x[:, :2].copy()
     rep = solver.step()
-    assert rep.iterations == 1
+    # geometrically nonlinear (first Piola stress, follower pressure) with the small-strain tangent: a few
+    # iterations, each contracting the error by about the strain (~1e-2)
+    assert rep.iterations <= 3 and rep.residual < 1e-3
     Vg = fem.VectorFunctionSpace(solver.msh, ("CG", 2))
     u = fem.Function(Vg)
     u.interpolate(solver.u)

@@ -1,0 +1,127 @@
+"""Beyond the peak, statistically: an ensemble of packings, single element against pure DEM, to 10 %.
+
+Past about 3 % axial strain one 400-disc RVE is not reproducible (two pure-DEM runs of the same RVE that
+differ only in their servo scatter by several % q/p), so the single element is compared with pure DEM as
+ensembles: for each of N packings (seeds) of 400 discs, ``demos/single_element.py`` (1 Q1 element, its
+defaults: DEM rate 1e-5, rtol 1e-3) to 10 % axial strain in 100 steps of 0.1 %, and the pure-DEM biaxial
+test of the same RVE at the same DEM rate (the demo's reference).  At every 0.5 % of axial strain: each
+ensemble's mean and standard error of q/p and of the volumetric strain; the check is that the multiscale
+mean lies within the pure-DEM mean +- 2 standard errors (of the pure-DEM ensemble) everywhere.
+
+Usage: scripts/py benchmarks/ensemble.py [--seeds 5] [--plot-only]
+Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed) and
+ensemble.png.  Not a timed test.
+"""
+import argparse
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+
+LEVELS = np.round(np.arange(0.005, 0.1001, 0.005), 4)
+
+
+def at_levels(data, column):
+    """``column`` of a response (multiscale or reference) interpolated at the axial strains LEVELS."""
+    ea = -np.asarray(data["axial_strain"])
+    order = np.argsort(ea)
+    return np.interp(LEVELS, ea[order], np.asarray(column)[order], right=np.nan)
+
+
+def run_seed(seed, work):
+    """(multiscale, pure DEM) curves {qp, ev} at LEVELS and the wall seconds for one packing seed."""
+    import subprocess
+    from coupling.run import read_csv
+    out = os.path.join(work, f"seed{seed}")
+    cmd = [PY, os.path.join(ROOT, "demos", "single_element.py"), "--out", out, "--overwrite", "--seed", str(seed),
+           "--steps", "100", "--strain-per-step", "1e-3", "--no-micro", "--checkpoint-every", "0"]
+    print("running", " ".join(cmd[2:]), flush=True)
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"seed {seed} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+    curves = {}
+    for name in ("response", "reference"):
+        d = read_csv(os.path.join(out, name + ".csv"))
+        curves[name] = dict(qp=at_levels(d, d["q"] / d["p"]), ev=at_levels(d, d["volumetric_strain"]))
+    wall = float(read_csv(os.path.join(out, "response.csv"))["wall_seconds"].sum())
+    return curves["response"], curves["reference"], wall
+
+
+def summarise(runs):
+    """One row per strain level: ensemble means, standard errors and the check."""
+    rows = []
+    for i, level in enumerate(LEVELS):
+        row = dict(axial_strain=float(level))
+        for q in ("qp", "ev"):
+            ms = np.array([r[f"ms_{q}"][i] for r in runs])
+            dem = np.array([r[f"dem_{q}"][i] for r in runs])
+            n = len(runs)
+            se_dem = dem.std(ddof=1) / np.sqrt(n)
+            row.update({f"{q}_multiscale_mean": ms.mean(), f"{q}_multiscale_se": ms.std(ddof=1) / np.sqrt(n),
+                        f"{q}_dem_mean": dem.mean(), f"{q}_dem_se": se_dem,
+                        f"{q}_inside_2se": int(abs(ms.mean() - dem.mean()) <= 2 * se_dem)})
+        rows.append(row)
+    return rows
+
+
+def plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    sys.path.insert(0, ROOT)
+    from coupling.compare import save_figure
+    x = 100 * np.array([r["axial_strain"] for r in rows])
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for a, q, scale, label in ((ax[0], "qp", 1, "q/p"), (ax[1], "ev", 100, "volumetric strain (%)")):
+        for who, style, name in (("dem", "k-", "pure DEM"), ("multiscale", "C1o-", "single element")):
+            m = scale * np.array([r[f"{q}_{who}_mean"] for r in rows])
+            se = scale * np.array([r[f"{q}_{who}_se"] for r in rows])
+            a.plot(x, m, style, ms=3, label=f"{name}: mean")
+            a.fill_between(x, m - 2 * se, m + 2 * se, color=style[:-1] if who == "multiscale" else "0.7",
+                           alpha=0.3, label=f"{name}: mean +- 2 SE")
+        a.set_xlabel("axial strain (%), compression positive")
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8)
+    n = int(rows[0].get("seeds", 0)) or ""
+    fig.suptitle(f"{n} packings of 400 discs: single element vs pure DEM (ensembles)")
+    save_figure(fig, path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--plot-only", action="store_true")
+    args = ap.parse_args()
+    if not args.plot_only:
+        runs, per_seed = [], []
+        with tempfile.TemporaryDirectory() as work:
+            for seed in range(1, args.seeds + 1):
+                ms, dem, wall = run_seed(seed, work)
+                runs.append(dict(ms_qp=ms["qp"], ms_ev=ms["ev"], dem_qp=dem["qp"], dem_ev=dem["ev"]))
+                for i, level in enumerate(LEVELS):
+                    per_seed.append(dict(seed=seed, axial_strain=float(level), qp_multiscale=ms["qp"][i],
+                                         qp_dem=dem["qp"][i], ev_multiscale=ms["ev"][i], ev_dem=dem["ev"][i],
+                                         multiscale_wall_seconds=wall))
+        rows = summarise(runs)
+        for r in rows:
+            r["seeds"] = args.seeds
+        write_rows("ensemble.csv", rows)
+        write_rows("ensemble_runs.csv", per_seed)
+    rows = read_rows("ensemble.csv")
+    for r in rows:
+        print(f"{100 * r['axial_strain']:4.1f} %: q/p {r['qp_multiscale_mean']:.4f} vs {r['qp_dem_mean']:.4f} "
+              f"+- {2 * r['qp_dem_se']:.4f} ({'in' if r['qp_inside_2se'] else 'OUT'}); ev "
+              f"{100 * r['ev_multiscale_mean']:.3f} vs {100 * r['ev_dem_mean']:.3f} +- {200 * r['ev_dem_se']:.3f} % "
+              f"({'in' if r['ev_inside_2se'] else 'OUT'})")
+    print(f"inside 2 SE: q/p at {sum(int(r['qp_inside_2se']) for r in rows)}/{len(rows)} levels, "
+          f"volumetric at {sum(int(r['ev_inside_2se']) for r in rows)}/{len(rows)}")
+    plot(rows, os.path.join(RESULTS, "ensemble.png"))
+
+
+if __name__ == "__main__":
+    main()
