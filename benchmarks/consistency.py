@@ -7,10 +7,12 @@ residual.  Runs ``demos/cavity_inflation.py`` (quick default, no micro output) i
 ``--previous DIR``, in another checkout (e.g. ``git worktree add DIR 28f87f5``), in one session.
 
 Usage: scripts/py benchmarks/consistency.py [--previous DIR]
-Writes benchmarks/results/cavity_consistency.csv and .png.
+Writes benchmarks/results/cavity_consistency.csv and .png, and the current quick default's response as
+cavity_quick.csv and .png (the README's cavity figure).
 """
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -36,6 +38,8 @@ def main():
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as work:
         runs = {"consistent": cavity(ROOT, os.path.join(work, "now"))}
+        for ext in ("csv", "png"):
+            shutil.copyfile(os.path.join(work, "now", "response." + ext), os.path.join(RESULTS, "cavity_quick." + ext))
         if args.previous:
             runs["previous"] = cavity(os.path.abspath(args.previous), os.path.join(work, "before"))
     now = runs["consistent"]
