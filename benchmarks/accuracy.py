@@ -21,8 +21,8 @@ RESULTS = os.path.join(ROOT, "benchmarks", "results")
 
 
 def main():
-    from coupling.compare import deviations
-    from coupling.run import read_csv
+    from coupling.biaxial import deviations
+    from yade_rve.files import read_csv
     py = os.path.join(ROOT, "scripts", "py")
     with tempfile.TemporaryDirectory() as work:
         out = os.path.join(work, "se")

@@ -18,7 +18,7 @@ def run_demo(demo, out, opts, check=True):
     """Run ``demos/<demo>.py --out OUT OPTS`` (no reference, no micro output, no checkpoints).
 
     Returns (exit code, response columns or None, timing dict or {}, log text)."""
-    from coupling.run import read_csv
+    from yade_rve.files import read_csv
     cmd = [PY, os.path.join(ROOT, "demos", demo + ".py"), "--out", out, "--overwrite", "--no-reference",
            "--no-micro", "--checkpoint-every", "0", *map(str, opts)]
     print("running", demo, " ".join(map(str, opts)), flush=True)
@@ -34,7 +34,7 @@ def run_demo(demo, out, opts, check=True):
 def yade_reference(rve, out, *opts):
     """Pure-DEM reference on ``rve`` (``python -m yade_rve reference``); return its columns."""
     from coupling.rve_files import yade_rve
-    from coupling.run import read_csv
+    from yade_rve.files import read_csv
     yade_rve("reference", "--rve", rve, "--out", out, *opts)
     return read_csv(os.path.join(out, "response.csv"))
 

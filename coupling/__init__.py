@@ -1,11 +1,16 @@
 """dolfinx side of the FEM x DEM coupling (never imports YADE).
 
-Modules: ``quadrature`` (quadrature-space fields and Gauss-point ids),
-``solver`` (Newton loop with step cutting, boundary conditions), ``farms``
-(RVE farms behind the exchange), ``specimen`` (the biaxial specimen),
-``run`` (options, progress and outputs of a run), ``checkpoint``,
-``compare`` (pure-DEM comparison), ``rve_files`` (prepared RVEs and
-pure-DEM references made by the YADE side in subprocesses).
+Modules, by concern (docs/architecture.md shows one load step through them):
+
+* the problem: ``voigt`` (component order, the dimension in one place), ``quadrature`` (quadrature-space
+  fields and Gauss-point ids), ``conditions`` (boundaries, Dirichlet increments, platens, pressures),
+  ``forms`` (residual and Jacobian), ``configuration`` (measures and mesh motion), ``newton`` (the
+  Newton loop with Aitken relaxation and step cutting), ``solver`` (the multiscale system it drives);
+* the RVEs behind the exchange: ``farms`` (interface and registry), ``persistent_farm``,
+  ``batch_farm``, ``elastic_farm`` (test double), ``processes``, ``rve_files`` (prepared RVEs and
+  pure-DEM references made by the YADE side in subprocesses);
+* the scenes: ``specimen`` (the interface), ``biaxial``, ``simple_shear``, ``cavity``;
+* a run: ``options`` (CLI), ``run`` (the step loop, resume), ``outputs``, ``checkpoint``.
 """
 import os
 

@@ -38,7 +38,7 @@ def yade_rve(*args, log=None):
 def prepared_rve(particles, pressure, seed=1, loose=False):
     """Path of a prepared RVE with these parameters, preparing it once into the cache.
 
-    Preparing also writes the file's fast-loading copy (``.scene``, see ``yade_rve.rve.scene_string``);
+    Preparing also writes the file's fast-loading copy (``.scene``, see ``yade_rve.scenes.scene_string``);
     a cache entry without one is prepared again (a seed always gives the same file)."""
     kind = "loose" if loose else "dense"
     path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")

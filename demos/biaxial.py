@@ -10,7 +10,10 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from coupling import run, compare  # noqa: E402
+import argparse  # noqa: E402
+
+from coupling import options  # noqa: E402
+from coupling.biaxial import run_biaxial_with_reference  # noqa: E402
 
 QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)  # on the Pareto front (README)
 # a checkpoint of 512 RVEs writes 512 .xml.bz2 files (~100 s on 2 cores): every 25 steps, plus steps 1 and 100.
@@ -20,7 +23,7 @@ PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3, checkpoint_eve
 
 
 def main(argv=None):
-    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--paper", action="store_true", help="the original authors' scale (512 RVEs)")
     argv = sys.argv[1:] if argv is None else argv
     if "--paper" in argv:  # the paper's scale as defaults; options given explicitly still win
@@ -28,8 +31,8 @@ def main(argv=None):
                         strain_per_step=PAPER["strain"], checkpoint_every=PAPER["checkpoint_every"],
                         dem_strain_rate=PAPER["dem_strain_rate"])
     args = ap.parse_args(argv)
-    run.validate(args)
-    compare.run_biaxial_with_reference(args, "biaxial compression")
+    options.validate(args)
+    run_biaxial_with_reference(args, "biaxial compression")
 
 
 if __name__ == "__main__":

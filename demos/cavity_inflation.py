@@ -14,8 +14,10 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from coupling import run, compare  # noqa: E402
-from coupling.cavity import CavitySpecimen  # noqa: E402
+import argparse  # noqa: E402
+
+from coupling import options, run  # noqa: E402
+from coupling.cavity import CavitySpecimen, cavity_report  # noqa: E402
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)
@@ -23,7 +25,7 @@ PAPER = dict(mesh=[16, 16], particles=400, steps=100)
 
 
 def main(argv=None):
-    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--inflation", type=float, default=0.010, help="final radial displacement of the cavity, m")
     ap.add_argument("--grading", type=float, default=None,
                     help="outer / inner radial element size (default: logarithmic spacing)")
@@ -35,16 +37,16 @@ def main(argv=None):
     if "--paper" in argv:
         ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"], dem_strain_rate=1e-5)
     args = ap.parse_args(argv)
-    run.validate(args)
+    options.validate(args)
     if not 0 < args.inflation < 0.05:
-        run.bad_option("--inflation", f"must be between 0 and 0.05 m, got {args.inflation}")
+        options.bad_option("--inflation", f"must be between 0 and 0.05 m, got {args.inflation}")
     if args.grading is not None and not args.grading > 0:
-        run.bad_option("--grading", f"must be positive, got {args.grading}")
+        options.bad_option("--grading", f"must be positive, got {args.grading}")
     element, qdegree = {"S2": (("S", 2), 2), "CG2": (("CG", 2), 4)}[args.element]
     spec = CavitySpecimen(nr=args.mesh[0], nt=args.mesh[1], grading=args.grading, pressure=args.pressure,
                           inflation=args.inflation, steps=args.steps, element=element, qdegree=qdegree)
     run.run(spec, args, "cavity inflation")
-    compare.cavity_report(args, spec)
+    cavity_report(args, spec)
 
 
 if __name__ == "__main__":

@@ -15,15 +15,17 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from coupling import run, compare  # noqa: E402
-from coupling.simple_shear import SimpleShearSpecimen  # noqa: E402
+import argparse  # noqa: E402
+
+from coupling import options, run  # noqa: E402
+from coupling.simple_shear import SimpleShearSpecimen, cyclic_report  # noqa: E402
 
 QUICK = dict(mesh=[3, 2], particles=100, steps=1000, strain=4e-3, rtol=1e-2)
 PAPER = dict(mesh=[15, 10], particles=400, strain=1e-3)
 
 
 def main(argv=None):
-    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--amplitude", type=float, default=3e4, help="shear stress amplitude, Pa")
     ap.add_argument("--cycles", type=int, default=2, help="cycles (two turning points each)")
     ap.add_argument("--constant-volume", action="store_true", help="strain-controlled, top held: liquefaction")
@@ -37,19 +39,19 @@ def main(argv=None):
         ap.set_defaults(mesh=[1, 1])
     args = ap.parse_args(argv)
     args.loose = True
-    run.validate(args)
+    options.validate(args)
     for name in ("amplitude", "strain_amplitude"):
         if not getattr(args, name) > 0:
-            run.bad_option("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
+            options.bad_option("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
     if args.cycles < 1:
-        run.bad_option("--cycles", f"must be at least 1, got {args.cycles}")
+        options.bad_option("--cycles", f"must be at least 1, got {args.cycles}")
     spec = SimpleShearSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
                                amplitude=args.strain_amplitude if args.constant_volume else args.amplitude,
                                cycles=args.cycles, shear_per_step=args.strain_per_step,
                                constant_volume=args.constant_volume)
     kind = "constant-volume" if args.constant_volume else "stress-controlled"
     run.run(spec, args, f"{kind} cyclic simple shear")
-    compare.cyclic_report(args, spec, f"{kind} cyclic simple shear", reference=args.single_element)
+    cyclic_report(args, spec, f"{kind} cyclic simple shear", reference=args.single_element)
 
 
 if __name__ == "__main__":

@@ -9,15 +9,18 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from coupling import run, compare  # noqa: E402
+import argparse  # noqa: E402
+
+from coupling import options  # noqa: E402
+from coupling.biaxial import run_biaxial_with_reference  # noqa: E402
 
 
 def main(argv=None):
-    ap = run.add_common_options(run.argparse.ArgumentParser(description=__doc__), steps=50, strain=1e-3,
+    ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), steps=50, strain=1e-3,
                                 mesh=[1, 1], particles=400)
     args = ap.parse_args(argv)
-    run.validate(args)
-    compare.run_biaxial_with_reference(args, "single-element biaxial test")
+    options.validate(args)
+    run_biaxial_with_reference(args, "single-element biaxial test")
 
 
 if __name__ == "__main__":

@@ -24,9 +24,12 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from mpi4py import MPI  # noqa: E402
 
-from coupling.farms import ElasticFarm  # noqa: E402
-from coupling.solver import Dirichlet, MultiscaleSolver, NewtonOptions, Pressure  # noqa: E402
-from coupling.specimen import BiaxialSpecimen, rectangle_edges, rectangle_mesh  # noqa: E402
+from coupling.elastic_farm import ElasticFarm  # noqa: E402
+from coupling.conditions import Dirichlet, Pressure  # noqa: E402
+from coupling.newton import NewtonOptions  # noqa: E402
+from coupling.solver import MultiscaleSolver  # noqa: E402
+from coupling.biaxial import BiaxialSpecimen  # noqa: E402
+from coupling.specimen import rectangle_edges, rectangle_mesh  # noqa: E402
 
 comm = MPI.COMM_WORLD
 check = sys.argv[1]

@@ -47,9 +47,8 @@ def test_mesh_radii_area_element_type_and_tags():
 
 @pytest.mark.parametrize("element,qdegree", [(("S", 2), 2), (("CG", 2), 4)])
 def test_elastic_solver_reproduces_lame(element, qdegree):
-    from dolfinx import fem
     from coupling.cavity import CavitySpecimen, lame_radial_displacement
-    from coupling.farms import ElasticFarm
+    from coupling.elastic_farm import ElasticFarm
     from coupling.solver import MultiscaleSolver
     young, nu, u_c = 1e7, 0.3, 1e-4
     spec = CavitySpecimen(nr=8, nt=8, inflation=u_c, steps=1, element=element, qdegree=qdegree)
@@ -61,10 +60,7 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
     # geometrically nonlinear (first Piola stress, follower pressure) with the small-strain tangent: a few
     # iterations, each contracting the error by about the strain (~1e-2)
     assert rep.iterations <= 3 and rep.residual < 1e-3
-    Vg = fem.VectorFunctionSpace(solver.msh, ("CG", 2))
-    u = fem.Function(Vg)
-    u.interpolate(solver.u)
-    d = u.x.array.reshape(-1, 2)[solver._geometry_dofs]
+    d = solver.configuration.nodal_values(solver.u)
     r = np.hypot(*x0.T)
     ur = np.sum(d * x0, axis=1) / r
     exact = lame_radial_displacement(r, R_IN, R_OUT, u_c, spec.pressure, young, nu)
@@ -84,7 +80,7 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
 
 @pytest.mark.slow
 def test_short_multiscale_cavity_run(tmp_path, cache):
-    from coupling.run import read_csv
+    from yade_rve.files import read_csv
     out = tmp_path / "cavity"
     log = run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
                  "--steps", 3, "--inflation", 0.0006, timeout=900)
@@ -124,7 +120,7 @@ def test_bad_cavity_options_exit_2_naming_the_input(tmp_path, opts, name):
 @pytest.mark.slow
 def test_two_ranks_give_the_serial_cavity_response(tmp_path, cache):
     """Nine-node geometry with serendipity dofs, partitioned over 2 MPI ranks: the serial response."""
-    from coupling.run import read_csv
+    from yade_rve.files import read_csv
     opts = ("--mesh", 2, 2, "--particles", 60, "--steps", 2, "--inflation", 0.0004, "--workers", 1, "--no-micro")
     for name, mpi in (("serial", 0), ("ranks2", 2)):
         run_py(ROOT / "demos" / "cavity_inflation.py", "--out", tmp_path / name, *opts, mpi=mpi, timeout=900)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import ENV, PY, ROOT, paraview_fields, run_py
-from coupling.run import read_csv
+from yade_rve.files import read_csv
 
 
 def elastic(check, *element, mpi=0):
@@ -144,7 +144,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
     of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero)."""
     log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3")
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
-    from coupling.compare import deviations
+    from coupling.biaxial import deviations
     rms, dev_ev = deviations(ms, ref)
     assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)
     assert "q/p RMS deviation" in log and (tmp_path / "se" / "response.png").stat().st_size > 10000

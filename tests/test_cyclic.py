@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_py
-from coupling.run import read_csv
+from yade_rve.files import read_csv
 
 DEMO = ROOT / "demos" / "cyclic_simple_shear.py"
 
@@ -56,7 +56,7 @@ def test_constant_volume_run_holds_the_top_and_mean_stress_falls(tmp_path, cache
 def test_single_element_cyclic_agrees_with_pure_dem(tmp_path, cache):
     """Constant volume, one cycle of 2 %: the multiscale element must agree with the pure-DEM test of its
     RVE as closely as two pure-DEM runs agree that differ only in the DEM rate (1e-5 and 9e-6 per step)."""
-    from coupling.compare import cyclic_deviations
+    from coupling.simple_shear import cyclic_deviations
     from coupling.rve_files import prepared_rve
     out = tmp_path / "se"
     run_py(DEMO, "--out", out, "--single-element", "--constant-volume", "--strain-amplitude", 0.02, "--cycles", 1,

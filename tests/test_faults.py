@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import ENV, PY, ROOT
-from coupling.run import read_csv
+from yade_rve.files import read_csv
 
 # checkpoints at steps 1 and 3 only: a fault in step 3 must replay step 2 on the restarted worker
 SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no-reference",
@@ -15,7 +15,9 @@ SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no
 
 def run(out, *opts, fault=None):
     env = dict(ENV)
-    if fault:
+    if fault:  # the farms run the tests' fault-injecting worker and batch job (tests/faults)
+        env["FEMXDEM_TEST_SCRIPTS"] = (f"worker={ROOT / 'tests' / 'faults' / 'worker.py'},"
+                                       f"batch_job={ROOT / 'tests' / 'faults' / 'batch_job.py'}")
         env["FEMXDEM_FAULT"] = fault
         marker = out.parent / (out.name + ".fault")
         marker.write_text("once")

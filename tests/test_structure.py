@@ -30,7 +30,8 @@ def test_setup_lists_every_package():
 
 
 def test_coupling_never_imports_yade_and_yade_rve_never_dolfinx():
-    code = ("import sys, coupling.solver, coupling.farms, coupling.run, coupling.compare, coupling.specimen\n"
+    mods = sorted("coupling." + f.stem for f in (ROOT / "coupling").glob("*.py") if f.stem != "__init__")
+    code = (f"import sys, {', '.join(mods)}\n"
             "print('YADE' if any(m == 'yade' or m.startswith('yade.') for m in sys.modules) else 'CLEAN')")
     assert run_py("-c", code).strip().endswith("CLEAN")
     code = ("import sys, yade_rve.rve, yade_rve.packing, yade_rve.reference, yade_rve.worker\n"

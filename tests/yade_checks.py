@@ -16,6 +16,21 @@ from yade_rve.rve import RVE  # noqa: E402
 from yade_rve.yade_env import O, utils  # noqa: E402
 
 
+def current_stress(rve):
+    """Stress [sxx, syy, sxy] (Pa) of an RVE's converged state."""
+    return rve.converged_response()[0]
+
+
+def perturbation_tangent(rve, eps):
+    """Central-difference tangent (3x3) from the converged state, columns for [exx, eyy, gamma = 2 exy]
+    (increments +-eps of each; the trials are discarded): an independent check of the RVE's tangents."""
+    cols = []
+    for dh in (np.array([[eps, 0], [0, 0]]), np.array([[0, 0], [0, eps]]), np.array([[0, eps / 2], [eps / 2, 0]])):
+        cols.append((rve.apply(dh)[0] - rve.apply(-dh)[0]) / (2 * eps))
+    rve.revert()
+    return np.column_stack(cols)
+
+
 def main(work):
     r = {}
     a, b = os.path.join(work, "a.xml.bz2"), os.path.join(work, "b.xml.bz2")
@@ -27,7 +42,7 @@ def main(work):
     strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # the run speed (steps/s) is the only difference  # noqa: E731
     r["same_seed_same_file"] = strip(a) == strip(b)
     # the fast copy written by prepare gives the very bytes of the .xml.bz2; a stale one is not used
-    from yade_rve import files, rve as rve_module
+    from yade_rve import files, scenes as rve_module
     fast_a, fast_b = files.fast_copy_path(a), files.fast_copy_path(b)
     from_copy = rve_module.scene_string(a)
     os.rename(fast_a, fast_a + ".off")
@@ -76,7 +91,7 @@ def main(work):
     zero, _, _ = rve.apply(np.zeros((2, 2)), steps=200)
     r["relaxed_ds"] = (rve.apply(dh, steps=200)[0] - zero).tolist()
     r["elastic_pred"] = (d_conv @ de).tolist()
-    r["perturbation_pred"] = (rve.perturbation_tangent(1e-6) @ de).tolist()
+    r["perturbation_pred"] = (perturbation_tangent(rve, 1e-6) @ de).tolist()
     r["elastic_tangent"] = d_conv.tolist()
     # the shear convention [exx, eyy, gamma = 2 exy]: a nearly pure shear increment (gamma = 4e-6) against
     # the shear column of the Eq. 5 and perturbation tangents
@@ -85,32 +100,32 @@ def main(work):
     de_shear = np.array([1e-8, -1e-8, g])
     r["shear_ds"] = (rve.apply(shear)[0] - s_conv).tolist()
     r["shear_pred"] = (d_conv @ de_shear).tolist()
-    r["shear_pert_pred"] = (rve.perturbation_tangent(1e-6) @ de_shear).tolist()
+    r["shear_pert_pred"] = (perturbation_tangent(rve, 1e-6) @ de_shear).tolist()
     # a YADE build that integrated the cell's velocity gradient differently (here: a root off by 1e-6)
-    from yade_rve import rve as rve_mod
-    true_root = rve_mod.matrix_root
-    rve_mod.matrix_root = lambda m, n: true_root(m, n) + 1e-6 * (true_root(m, n) - np.eye(3))
+    from yade_rve import deformation
+    true_root = deformation.matrix_root
+    deformation.matrix_root = lambda m, n: true_root(m, n) + 1e-6 * (true_root(m, n) - np.eye(3))
     try:
         rve.apply(dh * 100)
         r["increment_error_raised"] = ""
-    except rve_mod.IncrementError as e:
+    except deformation.IncrementError as e:
         r["increment_error_raised"] = str(e)
     finally:
-        rve_mod.matrix_root = true_root
+        deformation.matrix_root = true_root
     # the coupling's perturbation-tangent option: finite differences at the trial, which it keeps
     trial = RVE(big, tangent="perturbation", perturbation=1e-6)
     st, tt, _ = trial.apply(dh)
     r["trial_tangent_pred"] = (tt @ de).tolist()
     trial.commit()
-    r["trial_tangent_keeps_trial"] = bool(np.array_equal(st, sd) and np.array_equal(trial.current_stress(), sd))
+    r["trial_tangent_keeps_trial"] = bool(np.array_equal(st, sd) and np.array_equal(current_stress(trial), sd))
 
     rve = RVE(a)
     s1, _, _ = rve.apply(dH)
     # commit/revert: a committed trial is the next start; revert leaves the converged state
-    before = rve.current_stress()
+    before = current_stress(rve)
     rve.apply(dH)
     rve.revert()
-    r["revert_keeps"] = bool(np.array_equal(rve.current_stress(), before))
+    r["revert_keeps"] = bool(np.array_equal(current_stress(rve), before))
     rve.apply(dH)
     micro = rve.commit()
     r["micro"] = micro
@@ -119,7 +134,7 @@ def main(work):
     at_limit = [np.linalg.norm(np.array(i.phys.shearForce)) >= (1 - 1e-6) * np.tan(O.materials[0].frictionAngle)
                 * np.linalg.norm(np.array(i.phys.normalForce)) for i in real]
     r["sliding_counted"] = float(np.mean(at_limit)) if real else 0.0
-    r["commit_moves"] = bool(np.allclose(rve.current_stress(), s1, rtol=1e-12, atol=0))
+    r["commit_moves"] = bool(np.allclose(current_stress(rve), s1, rtol=1e-12, atol=0))
     # save to xml.bz2 and step in memory; the test steps the file in another process
     rve.save(os.path.join(work, "committed.xml.bz2"))
     r["in_memory_next"] = rve.apply(dH)[0].tolist()

@@ -26,11 +26,6 @@ from yade_rve import homogenise  # noqa: E402
 from yade_rve.files import atomic_path  # noqa: E402
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
 
-from yade_rve import exchange  # noqa: E402
-
-gp = tuple(int(x) for x in os.path.basename(table.state).split(".")[0].split("_")[1:3])
-fault = exchange.injected_fault(gp)  # test hook, unset in normal runs
-exchange.fire_fault(fault)
 rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax)
 if table.mode == "state":
     stress, tangent = rve.converged_response()
@@ -40,12 +35,6 @@ else:
     stress, tangent, info = rve.apply(np.array([[table.dh00, table.dh01], [table.dh10, table.dh11]]))
     micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
     rve.save(table.trial)
-if fault == "nan":
-    stress = stress * float("nan")
-if fault == "garble":
-    with open(table.result, "wb") as f:
-        f.write(b"garbage")
-    sys.exit(0)
 with atomic_path(table.result) as tmp:
     with open(tmp, "wb") as f:
         np.savez(f, stress=stress, tangent=tangent, info=np.array([info[k] for k in STEP_INFO_KEYS]),

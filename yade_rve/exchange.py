@@ -18,8 +18,9 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
 
-Messages between processes are pickled Python objects (dicts of numpy arrays)
-framed by an 8-byte little-endian length, on pipes (never sockets).
+The persistent workers' protocol is :data:`REQUESTS` (names and fields), built with :func:`request`;
+every answer is :func:`answer_ok` or :func:`answer_failed`.  Messages between processes are pickled
+Python objects (dicts of numpy arrays) framed by an 8-byte little-endian length, on pipes (never sockets).
 """
 import pickle
 import struct
@@ -29,6 +30,36 @@ STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_secon
                   "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
               "rotation", "unbalanced")
+
+
+REQUESTS = {  # name -> (fields, what the answer's result is)
+    "load": (("rves", "strain_per_step", "relax_tol", "tangent"),
+             "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation'"),
+    "state": ((), "{gp: (stress, tangent)} of the converged states (no DEM step)"),
+    "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (2, 2) increment}"),
+    "commit": ((), "{gp: micro state}: the last trials become the converged states"),
+    "revert": ((), "None: the trials are dropped"),
+    "save": (("paths",), "None: converged states written to paths = {gp: .xml.bz2 path}"),
+    "export": (("gps",), "{gp: scene string} of the converged states, which the worker forgets (migration)"),
+    "quit": ((), "None, then the worker exits"),
+}
+
+
+def request(cmd, **fields):
+    """A request message ``cmd`` (one of REQUESTS) with exactly its fields."""
+    if cmd not in REQUESTS:
+        raise ValueError(f"unknown request {cmd!r}; known: {', '.join(REQUESTS)}")
+    if set(fields) != set(REQUESTS[cmd][0]):
+        raise ValueError(f"request {cmd!r} takes {REQUESTS[cmd][0]}, got {tuple(fields)}")
+    return dict(cmd=cmd, **fields)
+
+
+def answer_ok(result):
+    return {"ok": True, "result": result}
+
+
+def answer_failed(error):
+    return {"ok": False, "error": error}
 
 
 def state_file_name(gp):
@@ -80,55 +111,3 @@ def _read_exact(stream, n, deadline=None):
             raise EOFError("peer closed the exchange stream")
         buf += chunk
     return bytes(buf)
-
-
-def injected_fault(gp, where="worker"):
-    """Test hook: the fault to inject for Gauss point ``gp`` now, or None.
-
-    ``FEMXDEM_FAULT="KIND CELL POINT [N] [always]"`` with KIND one of kill, segv, exit,
-    hang, garble, nan, from the N-th evaluation of that point on (default 1; counted in this
-    process, or across processes in the file ``FEMXDEM_FAULT_COUNTER``); without ``always`` it fires once, consuming the file named by ``FEMXDEM_FAULT_ONCE``
-    (which must exist).  Unset in normal runs.
-    """
-    import os
-    spec = os.environ.get("FEMXDEM_FAULT")
-    if not spec:
-        return None
-    kind, cell, point, *mode = spec.split()
-    if (int(cell), int(point)) != (int(gp[0]), int(gp[1])):
-        return None
-    nth = int(mode[0]) if mode and mode[0].isdigit() else 1
-    counter = os.environ.get("FEMXDEM_FAULT_COUNTER")  # counts across processes (restarts, batch jobs)
-    if counter:
-        seen = int(open(counter).read() or 0) + 1 if os.path.exists(counter) else 1
-        with open(counter, "w") as f:
-            f.write(str(seen))
-    else:
-        seen = _seen[gp] = _seen.get(gp, 0) + 1
-    if seen < nth:
-        return None
-    if "always" not in mode:
-        marker = os.environ.get("FEMXDEM_FAULT_ONCE", "")
-        try:
-            os.remove(marker)
-        except OSError:
-            return None
-    return kind
-
-
-_seen = {}
-
-
-def fire_fault(kind):
-    """Carry out an injected fault in this process (see :func:`injected_fault`)."""
-    import os
-    import signal
-    import time
-    if kind == "kill":
-        os.kill(os.getpid(), signal.SIGKILL)
-    elif kind == "segv":
-        os.kill(os.getpid(), signal.SIGSEGV)
-    elif kind == "exit":
-        os._exit(3)
-    elif kind == "hang":
-        time.sleep(1e6)

@@ -36,7 +36,7 @@ def atomic_write_text(path, text):
 def fast_copy_path(path):
     """Where the fast-loading copy of the .xml.bz2 scene ``path`` lives (``.scene`` beside it), or None.
 
-    (Written by ``yade_rve prepare``; see ``yade_rve.rve.scene_string``.)"""
+    (Written by ``yade_rve prepare``; see ``yade_rve.scenes.scene_string``.)"""
     path = os.fspath(path)
     return path[: -len(".xml.bz2")] + ".scene" if path.endswith(".xml.bz2") else None
 
@@ -61,3 +61,44 @@ def rve_file_problem(path):
     if b"<boost_serialization" not in head or b"<scene" not in head:
         return "not a YADE scene"
     return None
+
+
+def write_csv(path, rows, first=()):
+    """Write ``rows`` (dicts) to the CSV file ``path`` crash-safely: columns ``first``, then every other key
+    in order of appearance; floats as repr (round-trip exact), missing cells empty."""
+    import csv
+    import io
+    import numpy as np
+    cols = list(dict.fromkeys(list(first) + [k for r in rows for k in r]))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in r.items()})
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    atomic_write_text(path, buf.getvalue())
+
+
+def read_csv(path):
+    """Columns of a CSV file as numpy arrays of floats (empty or non-numeric cells as NaN)."""
+    import csv
+    import numpy as np
+
+    def number(x):
+        try:
+            return float(x)
+        except (TypeError, ValueError):
+            return np.nan
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([number(r[k]) for r in rows]) for k in rows[0]}
+
+
+def save_figure(fig, path, dpi=110):
+    """Lay out, write crash-safely and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)

@@ -17,6 +17,7 @@ import numpy as np
 
 from .yade_env import O
 from . import homogenise
+from . import files
 from .files import atomic_write_text
 
 BINS = 18
@@ -62,8 +63,4 @@ def plot_rose(edges, counts, path, title):
         ax.bar(edges[:-1] + shift, frac, width=width, align="edge", color="tab:blue", edgecolor="k", lw=0.4)
     ax.set_title(title, fontsize=9)
     ax.set_yticklabels([])
-    fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    files.save_figure(fig, path, dpi=100)

@@ -9,7 +9,6 @@ friction angle set to 0.5 rad.  Units SI; stress tension positive.
 """
 import json
 import math
-import os
 import time
 
 import numpy as np
@@ -133,11 +132,11 @@ def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False):
     """Write the prepared RVE to ``out`` (.xml.bz2), its fast copy (.scene) and its summary (.json)."""
     if not str(out).endswith(".xml.bz2"):
         raise ValueError(f"--out {out}: the RVE file must end with .xml.bz2")
-    from .rve import write_fast_copy
+    from .scenes import write_fast_copy
     summary = build_packing(particles, pressure, seed, loose)
     with atomic_path(out) as tmp:
         O.save(tmp)
-    write_fast_copy(out)  # what the workers read at start-up (see rve.scene_string)
+    write_fast_copy(out)  # what the workers read at start-up (see scenes.scene_string)
     json_path = str(out)[: -len(".xml.bz2")] + ".json"
     with atomic_path(json_path) as tmp:
         with open(tmp, "w") as f:

@@ -3,23 +3,21 @@
 Each test drives the periodic cell through its velocity gradient with some
 components strain-controlled (at the coupling's DEM rate, ``strain_per_step``
 per DEM step) and some stress-controlled by a servo that uses the RVE's
-Eq. 5 tangent.  The kinematics are the coupled RVE's (:func:`yade_rve.rve._deform`):
+Eq. 5 tangent.  The kinematics are the coupled RVE's (:func:`yade_rve.deformation._deform`):
 the discs carry the cell's spin (the skew part of the velocity gradient) in
 their angular velocities exactly while the cell turns at that rate.  Strains are engineering, from the cell's deformation gradient
 F (exx = Fxx - 1, eyy = Fyy - 1, gamma = Fxy, ev = det F - 1); stresses in Pa;
 tension positive throughout.  p = -(sxx + syy)/2 (positive in compression),
 q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).
 """
-import csv
 import math
-import os
 
 import numpy as np
 
 from .yade_env import O, Matrix3, utils
 from . import homogenise
-from .files import atomic_path
-from .rve import _add_spin
+from . import files
+from .deformation import _add_spin
 
 COLUMNS = ("axial_strain", "lateral_strain", "volumetric_strain", "shear_strain", "sxx", "syy", "sxy",
            "p", "q", "void_ratio", "dem_steps")
@@ -155,12 +153,5 @@ def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_st
 
 
 def write_csv(rows, path):
-    """Write the reference rows to ``path`` atomically."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    cols = list(COLUMNS) + [k for k in rows[0] if k not in COLUMNS]
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=cols)
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: (repr(float(v)) if isinstance(v, (float, np.floating)) else v) for k, v in r.items()})
+    """Write the reference rows to ``path`` atomically (the COLUMNS first)."""
+    files.write_csv(path, rows, first=COLUMNS)

@@ -1,21 +1,11 @@
 """Persistent RVE worker: one YADE process holding many RVEs in memory.
 
 Started by the coupling as ``python -m yade_rve worker [--trials fork|restore]``;
-it reads framed requests (:mod:`yade_rve.exchange`) from stdin and answers on the
+it reads framed requests (:data:`yade_rve.exchange.REQUESTS`: load, state,
+evaluate, commit, revert, save, export, quit) from stdin and answers on the
 original stdout, which is moved to a private descriptor so that YADE's own
 printing goes to stderr (the worker's log).  Each RVE has a YADE scene of its
-own.  Requests (dicts):
-
-* ``{"cmd": "load", "rves": {gp: path_or_scene_string}, "strain_per_step": x, "relax_tol": y,
-  "tangent": "eq5" | "perturbation"}``
-* ``{"cmd": "state"}`` -> ``{gp: (stress, tangent)}`` of the converged states (no DEM step)
-* ``{"cmd": "evaluate", "dH": {gp: 2x2}}`` -> ``{gp: (stress, tangent, info)}``
-* ``{"cmd": "commit"}`` -> ``{gp: micro}``; ``{"cmd": "revert"}``
-* ``{"cmd": "save", "paths": {gp: path}}`` writes converged states
-* ``{"cmd": "export", "gps": [...]}`` -> ``{gp: scene string}`` and forgets them (migration)
-* ``{"cmd": "quit"}``
-
-Every answer is ``{"ok": True, "result": ...}`` or ``{"ok": False, "error": text}``.
+own.
 
 How a Newton iteration restarts every RVE from its converged state (procedure II):
 
@@ -134,6 +124,14 @@ def _await_order(pipes, rves):
     os.close(reports_w)
 
 
+def evaluate_one(rve, gp, dH, out):
+    """One RVE's evaluation for request ``evaluate`` (logged, so that a crash names its Gauss point).
+
+    ``out`` is the exchange stream; the tests wrap this function to inject faults."""
+    print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)
+    return rve.apply(dH)
+
+
 def serve(trials="fork"):
     """Answer requests until EOF or ``quit``; ``trials`` is one of exchange.TRIALS (see the module doc)."""
     from . import exchange
@@ -146,61 +144,55 @@ def serve(trials="fork"):
     os.dup2(2, 1)  # anything printed (YADE, warnings) goes to the log, not into the exchange
     inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
     t0 = time.perf_counter()
-    from .rve import RVE, is_scene_string, scene_string
+    from .rve import RVE
+    from .scenes import is_scene_string, scene_string
     print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s",
           file=sys.stderr, flush=True)
     rves = {}
 
+    def load(req):
+        t0, strings = time.perf_counter(), {}
+        for gp, state in req["rves"].items():
+            if not is_scene_string(state):
+                if state not in strings:  # identical RVEs are read from their file once
+                    strings[state] = scene_string(state)
+                state = strings[state]
+            rves[gp] = RVE(state, strain_per_step=req["strain_per_step"], relax_tol=req["relax_tol"],
+                           own_scene=True, tangent=req["tangent"], snapshots=not fork)
+        print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
+              file=sys.stderr, flush=True)
+        return sorted(rves)
+
+    def revert(req):
+        if not fork:
+            for r in rves.values():
+                r.revert()
+
+    def save(req):
+        for gp, path in req["paths"].items():
+            rves[gp].save(path)
+
+    handlers = {
+        "load": load,
+        "state": lambda req: {gp: r.converged_response() for gp, r in rves.items()},
+        "evaluate": lambda req: {gp: evaluate_one(rves[gp], gp, dh, out) for gp, dh in req["dH"].items()},
+        "commit": lambda req: {gp: r.commit() for gp, r in rves.items()},
+        "revert": revert,
+        "save": save,
+        "export": lambda req: {gp: rves.pop(gp).converged_state for gp in req["gps"]},
+    }
+    assert set(handlers) | {"quit"} == set(exchange.REQUESTS)
+
     def answer(req):
         """Carry out one request (other than quit) on ``rves``; the answer to send."""
-        cmd = req.get("cmd")
         try:
-            if cmd == "load":
-                t0, strings = time.perf_counter(), {}
-                for gp, state in req["rves"].items():
-                    if not is_scene_string(state):
-                        if state not in strings:  # identical RVEs are read from their file once
-                            strings[state] = scene_string(state)
-                        state = strings[state]
-                    rves[gp] = RVE(state, strain_per_step=req["strain_per_step"],
-                                   relax_tol=req.get("relax_tol"), own_scene=True,
-                                   tangent=req.get("tangent", "eq5"), snapshots=not fork)
-                result = sorted(rves)
-                print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
-                      file=sys.stderr, flush=True)
-            elif cmd == "evaluate":
-                result = {}
-                for gp, dh in req["dH"].items():
-                    print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)
-                    fault = exchange.injected_fault(gp)
-                    if fault == "garble":
-                        out.write(b"\x01" * 64)
-                        out.flush()
-                    exchange.fire_fault(fault)
-                    result[gp] = rves[gp].apply(dh)
-                    if fault == "nan":
-                        result[gp] = (result[gp][0] * float("nan"),) + result[gp][1:]
-            elif cmd == "state":
-                result = {gp: r.converged_response() for gp, r in rves.items()}
-            elif cmd == "commit":
-                result = {gp: r.commit() for gp, r in rves.items()}
-            elif cmd == "revert":
-                if not fork:
-                    for r in rves.values():
-                        r.revert()
-                result = None
-            elif cmd == "save":
-                for gp, path in req["paths"].items():
-                    rves[gp].save(path)
-                result = None
-            elif cmd == "export":
-                result = {gp: rves.pop(gp).converged_state for gp in req["gps"]}
-            else:
+            cmd = req.get("cmd")
+            if cmd not in handlers:
                 raise ValueError(f"unknown request {cmd!r}")
-            return {"ok": True, "result": result}
+            return exchange.answer_ok(handlers[cmd](req))
         except Exception as e:  # reported to the coupling, which decides what to do
             traceback.print_exc(file=sys.stderr)
-            return {"ok": False, "error": f"{type(e).__name__}: {e}"}
+            return exchange.answer_failed(f"{type(e).__name__}: {e}")
 
     trial = None  # fork: the process holding the current evaluation's trials
     discarded = None  # fork: the last trial process, killed but not yet reaped
@@ -222,7 +214,7 @@ def serve(trials="fork"):
             discarded.reap()
             discarded = None
         if cmd == "quit":
-            exchange.send(out, {"ok": True, "result": None})
+            exchange.send(out, exchange.answer_ok(None))
             sys.stderr.flush()
             os._exit(0)  # YADE's scenes need no tidying up (Python's exit would spend ~0.1 s on it)
         if not (fork and cmd == "evaluate"):
@@ -244,7 +236,7 @@ def serve(trials="fork"):
             _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
         except BaseException:
             os._exit(1)
-        exchange.send(out, answer({"cmd": "commit"}))  # now the holder: the loop reads on
+        exchange.send(out, answer(exchange.request("commit")))  # now the holder: the loop reads on
 
 
 if __name__ == "__main__":

@@ -1,0 +1,152 @@
+"""The yade-batch farm: one ``yade-batch`` job per Gauss point per evaluation (see :mod:`coupling.farms`)."""
+import os
+import shutil
+import subprocess
+import time
+import sys
+
+import numpy as np
+
+from yade_rve import exchange
+from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
+
+from .farms import MAX_FAILURES, FarmError, batch_job_script, finite, gp_key, worker_env
+
+
+class BatchFarm:
+    """One ``yade-batch`` job per Gauss point per evaluation; states live as .xml.bz2 files.
+
+    Folders under ``work_dir``: ``states/`` (converged), ``trial/`` (last
+    evaluation), ``results/`` (.npz per job), ``logs/``.  yade-batch exits 0
+    even when jobs fail, so every job's result file is checked.
+    """
+
+    def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
+                 work_dir="batch"):
+        self.gps = np.asarray(gps)
+        self.keys = [gp_key(g) for g in self.gps]
+        self.jobs = max(1, int(workers))
+        self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
+        self.dirs = {n: os.path.join(os.path.abspath(work_dir), n) for n in ("states", "trial", "results", "logs")}
+        for d in self.dirs.values():
+            os.makedirs(d, exist_ok=True)
+        for k in self.keys:
+            src = rve_states[k] if isinstance(rve_states, dict) else rve_states
+            dst = self._path("states", k)
+            if os.path.abspath(src) != dst:
+                shutil.copyfile(src, dst)
+        self._micro = None
+        self.failures = {k: 0 for k in self.keys}
+        self.timing = dict(dem_seconds=0.0, stepping_seconds=0.0, restore_seconds=0.0, evaluate_seconds=0.0,
+                           commit_seconds=0.0, workers=self.jobs)
+        self.batch = shutil.which("yade-batch") or "/usr/bin/yade-batch"
+
+    def timeout(self, dH, n_jobs):
+        """Seconds allowed for one yade-batch run: dispatch (0.5 s a job), start-up and DEM, with a margin."""
+        steps = np.max(np.abs(dH)) / self.strain_per_step
+        return 30 + n_jobs * (0.5 + (3 + steps * 0.003) / self.jobs)
+
+    def _path(self, kind, k, ext=".xml.bz2"):
+        return os.path.join(self.dirs[kind], exchange.state_file_name(k).replace(".xml.bz2", ext))
+
+    def _results(self, dH, mode):
+        """{key: result} of one yade-batch job per Gauss point (``mode`` evaluate or state), failed jobs rerun."""
+        results, todo = {}, list(self.keys)
+        while todo:
+            got, why = self._run_jobs(todo, dH, mode)
+            results.update(got)
+            todo = [k for k in todo if k not in got]
+            for k in todo:
+                self.failures[k] += 1
+                if self.failures[k] >= MAX_FAILURES:
+                    raise FarmError(f"RVE at Gauss point {k} failed {self.failures[k]} times (last: {why[k]}); "
+                                    f"RVE file {self._path('states', k)}; log {self._log(k)}")
+            if todo:
+                print(f"  yade-batch: {len(todo)} job(s) failed ({why[todo[0]]}); running them again",
+                      file=sys.stderr, flush=True)
+        return results
+
+    def converged(self):
+        results = self._results({k: np.zeros((2, 2)) for k in self.keys}, "state")
+        return (np.array([results[k]["stress"] for k in self.keys]),
+                np.array([results[k]["tangent"] for k in self.keys]))
+
+    def evaluate(self, dH):
+        t0 = time.perf_counter()
+        results = self._results({k: d for k, d in zip(self.keys, dH)}, "evaluate")
+        stress = np.array([results[k]["stress"] for k in self.keys])
+        tangent = np.array([results[k]["tangent"] for k in self.keys])
+        info = np.array([results[k]["info"] for k in self.keys])
+        self._micro = np.array([results[k]["micro"] for k in self.keys])
+        self.timing["dem_seconds"] += float(info[:, STEP_INFO_KEYS.index("dem_seconds")].sum())
+        self.timing["stepping_seconds"] += float(info[:, STEP_INFO_KEYS.index("stepping_seconds")].sum())
+        self.timing["restore_seconds"] += float(info[:, STEP_INFO_KEYS.index("restore_seconds")].sum())
+        self.timing["evaluate_seconds"] += time.perf_counter() - t0
+        return stress, tangent, {n: info[:, i] for i, n in enumerate(STEP_INFO_KEYS)}
+
+    def _log(self, k):
+        return os.path.join(self.dirs["logs"], f"job.{exchange.state_file_name(k)[:-8]}.log")
+
+    def _run_jobs(self, keys, dH, mode="evaluate"):
+        """One yade-batch run for ``keys``; return ({key: result dict}, {key: why it failed})."""
+        for k in keys:
+            for p in (self._path("results", k, ".npz"), self._path("trial", k)):
+                if os.path.exists(p):
+                    os.remove(p)
+        table = os.path.join(self.dirs["results"], "table.txt")
+        with open(table, "w") as f:
+            f.write("description state trial result dh00 dh01 dh10 dh11 rate relax mode\n")
+            for k in keys:
+                f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path("states", k)),
+                                  repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
+                                 + [repr(float(x)) for x in np.ravel(dH[k])]
+                                 + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")
+        cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
+               os.path.join(self.dirs["logs"], "job.@.log"), table,
+               batch_job_script()]
+        timeout = self.timeout(np.array([dH[k] for k in keys]), len(keys))
+        proc = subprocess.Popen(cmd, env=worker_env(), cwd=self.dirs["results"], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:  # yade-batch waits forever if one of its job threads dies: bound it
+            proc.communicate(timeout=timeout)
+            hung = False
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, 9)
+            proc.communicate()
+            hung = True
+        got, why = {}, {}
+        for k in keys:
+            res = self._path("results", k, ".npz")
+            try:
+                with np.load(res) as r:
+                    d = {n: r[n] for n in ("stress", "tangent", "info", "micro")}
+            except FileNotFoundError:
+                why[k] = f"job hung, killed after {timeout:.0f} s" if hung else "job left no result"
+                continue
+            except Exception as e:
+                why[k] = f"garbled result ({type(e).__name__})"
+                continue
+            if not finite(d["stress"], d["tangent"]):
+                why[k] = "non-finite stress or tangent"
+                continue
+            got[k] = d
+        return got, why
+
+    def commit(self):
+        for k in self.keys:
+            os.replace(self._path("trial", k), self._path("states", k))
+        return {n: self._micro[:, i] for i, n in enumerate(MICRO_KEYS)}
+
+    def revert(self):
+        for k in self.keys:
+            p = self._path("trial", k)
+            if os.path.exists(p):
+                os.remove(p)
+
+    def save_states(self, folder):
+        os.makedirs(folder, exist_ok=True)
+        for k in self.keys:
+            shutil.copyfile(self._path("states", k), os.path.join(folder, exchange.state_file_name(k)))
+
+    def close(self):
+        pass

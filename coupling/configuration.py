@@ -1,0 +1,126 @@
+"""The current configuration: its measures (reaction forces, mean boundary positions, area, lengths, virtual
+work) and its motion (updated Lagrangian: the mesh is moved by each converged increment).
+
+Forces are per unit thickness in 2D (N/m), lengths in m; every measure is summed over MPI ranks.
+"""
+import numpy as np
+import ufl
+from dolfinx import fem
+import dolfinx.fem.petsc  # noqa: F401 (fem.petsc)
+from mpi4py import MPI
+from petsc4py import PETSc
+
+
+class Configuration:
+    """Measures and motion of mesh ``msh`` with displacement space V and named ``boundaries``."""
+
+    def __init__(self, V, boundaries):
+        self.V, self.msh, self.comm, self.boundaries = V, V.mesh, V.mesh.comm, boundaries
+        self._measures = {}
+        self._vnode = None
+        self._node_dofs = self._geometry_to_dofs()
+
+    def _owned(self):
+        return self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+
+    def assembled(self, form):
+        """The vector of linear form ``form`` with ghost contributions summed (a new PETSc Vec)."""
+        vec = fem.petsc.assemble_vector(form)
+        vec.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return vec
+
+    def boundary_force(self, f_int, where, component):
+        """Resultant of the internal force vector of form ``f_int`` in ``component`` over the nodes of boundary
+        ``where``: on a Dirichlet boundary the reaction, on a loaded one the load at convergence."""
+        vec = self.assembled(f_int)
+        dofs = self.boundaries.dofs(where, self.V.sub(component))
+        n_owned = self._owned()
+        with vec.localForm() as loc:
+            a = loc.array_r
+            total = a[dofs[dofs < n_owned]].sum()
+        return self.comm.allreduce(float(total), op=MPI.SUM)
+
+    def virtual_work(self, residual, v):
+        """The form ``residual`` (internal minus external virtual work) for the field ``v`` of V: on Dirichlet
+        boundaries, the work of the reactions on v."""
+        vec = self.assembled(residual)
+        n_owned = self._owned()
+        with vec.localForm() as loc:
+            work = float(np.dot(loc.array_r[:n_owned], v.x.array[:n_owned]))
+        return self.comm.allreduce(work, op=MPI.SUM)
+
+    def boundary_mean(self, where, component):
+        """Mean coordinate (m) of the vertices of boundary ``where`` in ``component``."""
+        x = self.msh.geometry.x
+        verts = self.boundaries.vertices[where]
+        n_own = self.msh.topology.index_map(0).size_local
+        own = verts[verts < n_own]
+        vnode = self._vertex_nodes()  # vertex -> geometry node, through the cells
+        s = self.comm.allreduce(float(x[vnode[own], component].sum()), op=MPI.SUM)
+        n = self.comm.allreduce(len(own), op=MPI.SUM)
+        return s / max(n, 1)
+
+    def _vertex_nodes(self):
+        if self._vnode is None:
+            tdim = self.msh.topology.dim
+            c2v = self.msh.topology.connectivity(tdim, 0)
+            gdm = self.msh.geometry.dofmap
+            imap = self.msh.topology.index_map(0)
+            vnode = np.zeros(imap.size_local + imap.num_ghosts, dtype=np.int64)
+            for c in range(c2v.num_nodes):
+                vs = c2v.links(c)
+                vnode[vs] = gdm.links(c)[: len(vs)]
+            self._vnode = vnode
+        return self._vnode
+
+    def _measure_of(self, key, make):
+        """Current value of the integral of 1 over ``make(one)`` (compiled once per key, summed over ranks)."""
+        if key not in self._measures:
+            self._measures[key] = fem.form(make(fem.Constant(self.msh, PETSc.ScalarType(1.0))))
+        return self.comm.allreduce(fem.assemble_scalar(self._measures[key]), op=MPI.SUM)
+
+    def area(self):
+        """Current area (m^2; volume in 3D) of the domain."""
+        return self._measure_of("area", lambda one: one * ufl.dx(domain=self.msh))
+
+    def boundary_length(self, where):
+        """Current length (m; area in 3D) of boundary ``where``."""
+        def make(one):
+            ds, tag_of = self.boundaries.measure([where])
+            return one * ds(tag_of[where])
+        return self._measure_of(("length", where), make)
+
+    def _geometry_to_dofs(self):
+        """For each geometry node, its block dof in the Lagrange space of the geometry's degree.
+
+        The mesh is moved through this space: the increment (of any element, e.g. serendipity, whose
+        dofs need not be point values) is interpolated into it, then read at the geometry nodes, so
+        curved (degree-2) geometry moves with its edge and interior nodes too."""
+        degree = self.msh.geometry.cmap.degree
+        Vg = fem.VectorFunctionSpace(self.msh, ("CG", degree))
+        gdm = self.msh.geometry.dofmap
+        node_dof = np.full(self.msh.geometry.x.shape[0], -1, dtype=np.int64)
+        imap = self.msh.topology.index_map(self.msh.topology.dim)
+        for c in range(imap.size_local + imap.num_ghosts):
+            node_dof[gdm.links(c)] = Vg.dofmap.cell_dofs(c)
+        self._move = fem.Function(Vg)
+        return node_dof
+
+    def nodal_values(self, w):
+        """The values of field ``w`` of V at the geometry nodes, (nodes, dim) (NaN where a node has none)."""
+        self._move.interpolate(w)
+        self._move.x.scatter_forward()
+        d = self._move.x.array.reshape(-1, self.msh.topology.dim)
+        out = np.full((len(self._node_dofs), d.shape[1]), np.nan)
+        ok = self._node_dofs >= 0
+        out[ok] = d[self._node_dofs[ok]]
+        return out
+
+    def move(self, du):
+        """Move the mesh by the increment ``du`` (a function of V)."""
+        self._move.interpolate(du)
+        self._move.x.scatter_forward()
+        dim = self.msh.topology.dim
+        d = self._move.x.array.reshape(-1, dim)
+        ok = self._node_dofs >= 0
+        self.msh.geometry.x[ok, :dim] += d[self._node_dofs[ok], :dim]

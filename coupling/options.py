@@ -1,0 +1,116 @@
+"""The demos' command-line options and their validation (exit 2 naming the bad option, before any run)."""
+import json
+import os
+import sys
+
+from mpi4py import MPI
+
+from yade_rve.exchange import TRIALS
+
+from .farms import BACKENDS
+
+
+def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
+    """Options shared by the demos; defaults are each demo's quick run."""
+    ap.add_argument("--out", default="out", help="output folder")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    ap.add_argument("--mesh", nargs=2, type=int, default=mesh, metavar=("NX", "NY"))
+    ap.add_argument("--particles", type=int, default=particles, help="discs per RVE")
+    ap.add_argument("--seed", type=int, default=1, help="packing seed")
+    ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
+                                                "preparing one from --particles/--pressure/--seed")
+    ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
+    ap.add_argument("--steps", type=int, default=steps, help="load steps")
+    if strain is not None:  # (the cavity demo's increments come from --inflation / --steps instead)
+        ap.add_argument("--strain-per-step", type=float, default=strain,
+                        help="strain per load step (axial; shear in simple shear)")
+    ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
+    ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
+    ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
+                    help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
+    ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
+    ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
+    ap.add_argument("--trials", default="fork", choices=TRIALS,
+                    help="persistent backend: each evaluation in a fork of the worker holding the converged "
+                         "RVEs (default), or restoring scene-string copies (slower, for comparison)")
+    ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
+    ap.add_argument("--utol", type=float, default=1e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
+    ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
+    ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
+    ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
+                    help="relaxation of the Newton corrections (Aitken / Irons-Tuck) or plain corrections")
+    ap.add_argument("--no-predictor", dest="predictor", action="store_false",
+                    help="start each step from zero instead of the previous step's increment")
+    ap.add_argument("--checkpoint-every", type=int, default=5,
+                    help="checkpoint every K steps and at the last (0: none, except the first and last "
+                         "steps' RVE states that the micro output needs)")
+    ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
+    ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
+                    help="continue the run in DIR (default: --out) from its last complete checkpoint")
+    ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
+    ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
+    return ap
+
+
+def bad_option(name, msg):
+    """Exit 2 with ``error: NAME: MSG`` (printed once), before any computation."""
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"error: {name}: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
+def validate(args):
+    """Check every option before any computation; exit 2 with a message naming the bad one."""
+    bad = bad_option
+    if args.mesh[0] < 1 or args.mesh[1] < 1:
+        bad("--mesh", f"needs at least one element in each direction, got {args.mesh}")
+    if args.particles < 10:
+        bad("--particles", f"at least 10 discs per RVE, got {args.particles}")
+    for name in ("pressure", "strain_per_step", "dem_strain_rate", "rtol", "utol"):
+        if not getattr(args, name, 1.0) > 0:
+            bad("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
+    if args.steps < 1:
+        bad("--steps", f"must be at least 1, got {args.steps}")
+    if args.relax is not None and not args.relax > 0:
+        bad("--relax", f"must be positive, got {args.relax}")
+    if args.backend not in BACKENDS:
+        bad("--backend", f"unknown backend {args.backend!r}; choose one of {', '.join(BACKENDS)}")
+    if args.tangent != "eq5" and args.backend != "persistent":
+        bad("--tangent", f"{args.tangent} needs --backend persistent, not {args.backend}")
+    if args.workers is not None and args.workers < 1:
+        bad("--workers", f"must be at least 1, got {args.workers}")
+    if args.rve is not None:
+        from yade_rve.files import rve_file_problem
+        problem = rve_file_problem(args.rve)
+        if problem:
+            bad("--rve", f"{args.rve}: {problem}")
+        if not os.path.exists(args.rve[: -len(".xml.bz2")] + ".json"):
+            bad("--rve", f"{args.rve}: its summary {args.rve[:-8]}.json (written by yade_rve prepare) is missing")
+        args.rve = os.path.abspath(args.rve)
+    if args.max_cuts < 0:
+        bad("--max-cuts", f"must be at least 0, got {args.max_cuts}")
+    if args.max_iter < 1:
+        bad("--max-iter", f"must be at least 1, got {args.max_iter}")
+    if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
+        bad("--checkpoint-every/--keep-checkpoints", "must be >= 0 and >= 1")
+    if isinstance(args.resume, str):
+        args.out = args.resume
+    out = os.path.abspath(args.out)
+    if args.resume:
+        from . import checkpoint
+        if not checkpoint.completed(out):
+            bad("--resume", f"{out} holds no complete checkpoint")
+        saved = json.load(open(os.path.join(out, "config.json")))["options"]
+        for key, value in saved.items():  # the run continues with its own settings
+            if key not in ("out", "overwrite", "resume", "workers"):
+                setattr(args, key, value)
+        ranks = json.load(open(os.path.join(checkpoint.completed(out)[-1][1], "run.json")))["ranks"]
+        if ranks != MPI.COMM_WORLD.size:
+            bad("--resume", f"the checkpoint was written by {ranks} MPI rank(s), not {MPI.COMM_WORLD.size}")
+    elif os.path.exists(out) and os.listdir(out) and not args.overwrite:
+        bad("--out", f"{out} exists and is not empty; use --overwrite to replace it (or --resume)")
+    parent = os.path.dirname(out)
+    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        bad("--out", f"folder {parent} is missing or not writable")
+    if args.workers is None:
+        args.workers = max(1, (os.cpu_count() or 1) // MPI.COMM_WORLD.size)

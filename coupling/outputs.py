@@ -1,0 +1,101 @@
+"""A run's outputs: fields.xdmf (one dataset per time step), response.csv, the micro output, versions.
+
+* ``response.csv``: one row per converged load step (strains, boundary stresses, p, q, Newton
+  iterations, residual, wall seconds, mean micro state);
+* ``fields.xdmf`` + ``.h5``: time series of the displacement (nodal) and cell fields (stress tensor, p,
+  q, void ratio, accumulated deviatoric strain, mean particle rotation, coordination, fabric anisotropy);
+* ``micro/``: force chains and rose diagrams of chosen Gauss points (made by the YADE side).
+"""
+import os
+import platform
+import sys
+
+import numpy as np
+from mpi4py import MPI
+
+from yade_rve.files import atomic_write_text, write_csv
+
+from .quadrature import cell_function
+
+
+def versions():
+    import dolfinx
+    v = dict(python=sys.version.split()[0], dolfinx=dolfinx.__version__, numpy=np.__version__,
+             platform=platform.platform(), mpi_ranks=MPI.COMM_WORLD.size)
+    import subprocess
+    for pkg in ("yade", "python3-dolfinx", "paraview"):  # Debian package versions
+        p = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", pkg], capture_output=True, text=True)
+        v[pkg] = p.stdout.strip() if p.returncode == 0 else "not installed"
+    return v
+
+
+class FieldWriter:
+    """fields.xdmf: the initial mesh, the total displacement (warp by it in ParaView) and DG0 cell fields."""
+
+    def __init__(self, solver, path):
+        from dolfinx import fem, io
+        self.solver, self.fem = solver, fem
+        self.V0 = fem.FunctionSpace(solver.msh, ("DG", 0))
+        self.T0 = fem.TensorFunctionSpace(solver.msh, ("DG", 0))
+        self.total = fem.Function(solver.V)
+        degree = solver.msh.geometry.cmap.degree
+        self.disp = fem.Function(fem.VectorFunctionSpace(solver.msh, ("CG", degree)), name="displacement")
+        self.file = io.XDMFFile(solver.comm, path, "w")
+        self.file.write_mesh(solver.msh)
+
+    def write(self, t, u, cells):
+        """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
+        self.total.x.array[:] = u
+        self.disp.interpolate(self.total)  # into the geometry's Lagrange space (e.g. from serendipity)
+        self.file.write_function(self.disp, t)
+        for name, values in cells.items():
+            space = self.T0 if np.ndim(values) > 1 else self.V0
+            self.file.write_function(cell_function(space, values, name), t)
+
+    def close(self):
+        self.file.close()
+
+
+def cell_fields(solver, acc_dev, micro):
+    """Cell averages of the Gauss-point quantities for fields.xdmf."""
+    q = solver.q
+    s = q.cell_mean(solver.stress_conv)
+    tensor = np.column_stack([s[:, 0], s[:, 2], s[:, 2], s[:, 1]])
+    p = -(s[:, 0] + s[:, 1]) / 2
+    qq = np.sqrt((s[:, 0] - s[:, 1]) ** 2 + 4 * s[:, 2] ** 2)
+    out = {"stress": tensor, "p": p, "q": qq, "deviatoric_strain": q.cell_mean(acc_dev)}
+    names = {"void_ratio": "void_ratio", "rotation": "particle_rotation", "coordination": "coordination",
+             "anisotropy": "fabric_anisotropy"}
+    for key, name in names.items():
+        out[name] = q.cell_mean(micro[key])
+    return out
+
+
+def write_response(path, rows):
+    """Rewrite response.csv atomically with all rows so far."""
+    write_csv(path, rows)
+
+
+def micro_output(solver, specimen, out, acc_dev, last_step):
+    """Force-chain VTK and rose diagrams of the specimen's chosen Gauss points (``micro_points``;
+    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/``
+    (made by the YADE side)."""
+    from . import checkpoint
+    from .rve_files import yade_rve
+    from yade_rve.exchange import state_file_name
+    comm = solver.comm
+    rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"],
+                                        solver.q.coordinates()]), root=0)
+    if comm.rank != 0:
+        return
+    rows = np.vstack(rows)
+    picks = specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3])
+    lines = ["role,cell,point,deviatoric_strain,void_ratio"]
+    for role, i in picks.items():
+        gp = (int(rows[i, 0]), int(rows[i, 1]))
+        lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
+        for step in sorted({1, last_step}):
+            state = os.path.join(checkpoint.folder(out, step), "states", state_file_name(gp))
+            yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
+                     "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
+    atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")

@@ -1,0 +1,65 @@
+"""Voigt notation: the one place that knows the dimension's component order.
+
+Stress: [sxx, syy, sxy] in 2D, [sxx, syy, szz, syz, sxz, sxy] in 3D (Pa, Cauchy, tension positive).
+Strain in the same order with engineering shears (gamma_ij = 2 e_ij = dw_i/dx_j + dw_j/dx_i), so that
+stress . strain is the work per volume and a tangent D (size x size, Pa) maps strain increments to
+stress increments: dstress = D @ dstrain.  The RVEs (``yade_rve.exchange``) use the same order.
+"""
+import numpy as np
+import ufl
+
+PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))}
+
+
+def size(dim):
+    """Number of Voigt components in dimension ``dim`` (3 in 2D, 6 in 3D)."""
+    return len(PAIRS[dim])
+
+
+def strain_voigt(w):
+    """UFL engineering strain of a vector field w, in the Voigt order of its dimension."""
+    dim = w.ufl_shape[0]
+    return ufl.as_vector([w[i].dx(i) if i == j else w[i].dx(j) + w[j].dx(i) for i, j in PAIRS[dim]])
+
+
+def to_tensor(stress, dim):
+    """(n, dim, dim) symmetric tensors of (n, size) Voigt stresses."""
+    s = np.asarray(stress, dtype=float).reshape(-1, size(dim))
+    t = np.empty((len(s), dim, dim))
+    for v, (i, j) in enumerate(PAIRS[dim]):
+        t[:, i, j] = t[:, j, i] = s[:, v]
+    return t
+
+
+def from_tensor(t):
+    """(n, size) Voigt components of (n, dim, dim) symmetric tensors."""
+    dim = np.shape(t)[-1]
+    return np.stack([t[:, i, j] for i, j in PAIRS[dim]], axis=1)
+
+
+def first_piola(stress, dH):
+    """First Piola stress P = J sigma F^-T (n, dim, dim) of the Cauchy stress ``stress`` (n, size) reached by
+    the increment F = I + dH (n, dim, dim) from the last converged configuration (its reference).
+
+    P integrated on the last converged mesh gives the same nodal forces as sigma on the current mesh."""
+    dim = np.shape(dH)[-1]
+    F = np.eye(dim) + np.asarray(dH, dtype=float).reshape(-1, dim, dim)
+    J = np.linalg.det(F)
+    return J[:, None, None] * to_tensor(stress, dim) @ np.swapaxes(np.linalg.inv(F), 1, 2)
+
+
+def deviatoric_increment(dH):
+    """Deviatoric strain increment de1 - de3 (largest minus smallest principal value of the symmetric part)
+    of (n, dim, dim) gradients; in 2D sqrt((dexx - deyy)^2 + (2 dexy)^2)."""
+    e = 0.5 * (dH + np.swapaxes(dH, 1, 2))
+    if e.shape[-1] == 2:
+        return np.sqrt((e[:, 0, 0] - e[:, 1, 1]) ** 2 + 4 * e[:, 0, 1] ** 2)
+    principal = np.linalg.eigvalsh(e)
+    return principal[:, -1] - principal[:, 0]
+
+
+def mean_normal_stiffness(tangent):
+    """Mean of the tangents' normal diagonal entries (D11, D22[, D33]) of (n, size, size) tangents (Pa)."""
+    dim = {3: 2, 6: 3}[np.shape(tangent)[-1]]
+    idx = list(range(dim))
+    return float(np.mean(tangent[:, idx, idx])) if len(tangent) else 0.0

@@ -1,0 +1,30 @@
+"""The yade-batch RVE job with faults injected (see tests.faults): run by yade-batch in its place."""
+import os
+import runpy
+import sys
+
+ROOT = os.environ.get("YADE_RVE_ROOT")
+sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
+
+from yade import utils  # noqa: E402
+
+utils.readParamsFromTable(state="", trial="", result="", dh00=0.0, dh01=0.0, dh10=0.0, dh11=0.0,
+                          rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
+from yade.params import table  # noqa: E402
+
+import faults  # noqa: E402
+
+gp = tuple(int(x) for x in os.path.basename(table.state).split(".")[0].split("_")[1:3])
+fault = faults.injected(gp)
+faults.fire(fault)
+runpy.run_path(os.path.join(ROOT, "yade_rve", "batch_job.py"), run_name="__main__")
+if fault == "garble":
+    with open(table.result, "wb") as f:
+        f.write(b"garbage")
+elif fault == "nan":
+    import numpy as np
+    with np.load(table.result) as z:
+        data = dict(z)
+    data["stress"] = data["stress"] * float("nan")
+    with open(table.result, "wb") as f:
+        np.savez(f, **data)

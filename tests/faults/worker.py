@@ -1,0 +1,29 @@
+"""The persistent YADE worker with faults injected into its evaluations (see tests.faults)."""
+import os
+import sys
+
+TESTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[:0] = [os.path.dirname(TESTS), TESTS]
+
+import faults  # noqa: E402
+from yade_rve import worker  # noqa: E402
+
+real = worker.evaluate_one
+
+
+def evaluate_one(rve, gp, dH, out):
+    fault = faults.injected(gp)
+    if fault == "garble":
+        out.write(b"\x01" * 64)
+        out.flush()
+    faults.fire(fault)
+    result = real(rve, gp, dH, out)
+    if fault == "nan":
+        result = (result[0] * float("nan"),) + result[1:]
+    return result
+
+
+if __name__ == "__main__":
+    worker.evaluate_one = evaluate_one
+    trials = sys.argv[sys.argv.index("--trials") + 1] if "--trials" in sys.argv else "fork"
+    sys.exit(worker.serve(trials))

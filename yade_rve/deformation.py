@@ -1,0 +1,127 @@
+"""Deforming a periodic cell exactly by a displacement-gradient increment, and the DEM stepping it takes.
+
+``_deform`` chooses the velocity gradient L so that (I + dt L)^ns = I + dH exactly (YADE's cell
+integrates trsf <- (I + dt L) trsf), absorbs YADE's one-step lag of ``O.cell.velGrad`` and gives the
+discs the cell's spin (the skew part of L) while the cell turns, so that a rigid rotation leaves the
+stress objective; :func:`check_increment` fails loudly if a YADE build applies something else.
+"""
+import math
+import time
+
+import numpy as np
+
+from .yade_env import O, Matrix3, Vector3
+
+
+INCREMENT_RTOL = 1e-9  # largest error of the applied increment, relative to max|dH| (measured: ~1e-13)
+
+
+class IncrementError(RuntimeError):
+    """YADE applied a deformation increment other than the one asked for (see RVE.apply)."""
+
+
+def check_increment(error, dH, steps):
+    """Raise IncrementError if ``error`` (max abs difference between the applied and the asked increment
+    I + dH) exceeds INCREMENT_RTOL x max|dH| plus the round-off of ``steps`` products of near-unit matrices
+    (1e-15 each; a lagging or missing step would be off by max|dH| / steps instead)."""
+    size = float(np.max(np.abs(dH)))
+    if not error <= INCREMENT_RTOL * size + 1e-15 * (steps + 1):
+        raise IncrementError(
+            f"YADE applied the cell deformation increment with an error of {error:.3g} (max|dH| = {size:.3g}, "
+            f"allowed {INCREMENT_RTOL:g} relative): this YADE build does not integrate O.cell.velGrad as "
+            "yade_rve.deformation._deform assumes (one-step lag, trsf <- (I + dt L) trsf), so its RVE results would "
+            "be wrong")
+
+
+def matrix_root(m, n, rtol=1e-17, max_terms=300):
+    """Principal n-th root of a 3x3 matrix close to the identity, via log/exp series.
+
+    Each series stops once its terms fall below ``rtol`` times its first term (the
+    increment), below the round-off of the result: a handful of terms for load-step
+    increments of order 1e-3.  (A bound relative to the identity instead would leave
+    errors of 1e-13 in the increment per DEM step, which the DEM amplifies.)"""
+    a = m - np.eye(3)
+    size = np.max(np.abs(a))
+    if size > 0.5:
+        raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {size:.3g}")
+    log, p = np.zeros((3, 3)), np.eye(3)
+    for k in range(1, max_terms + 1):
+        p = p @ a
+        term = ((-1) ** (k + 1) / k) * p
+        log += term
+        if np.max(np.abs(term)) <= rtol * size:
+            break
+    x = log / n
+    size = np.max(np.abs(x))
+    out, p = np.eye(3), np.eye(3)
+    for k in range(1, max_terms + 1):
+        p = p @ x / k
+        out += p
+        if np.max(np.abs(p)) <= rtol * size:
+            break
+    return out
+
+
+def dem_steps_for(dH, strain_per_step):
+    """Number of DEM steps so that no strain component grows faster than strain_per_step per step."""
+    return max(int(math.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
+
+
+_stepping = [0.0]  # seconds spent inside O.step() in this process
+
+
+def _steps(n):
+    """Run n DEM steps synchronously (O.step avoids O.run's ~40 ms wait overhead per call)."""
+    t0 = time.perf_counter()
+    for _ in range(n):
+        O.step()
+    _stepping[0] += time.perf_counter() - t0
+
+
+def relax(tol, max_steps):
+    """Step the scene at its current cell rate until YADE's unbalanced force ratio is below ``tol`` (checked
+    every 100 steps, at most ``max_steps``); return the DEM steps run."""
+    from .yade_env import utils
+    n = 0
+    while n < max_steps:
+        _steps(100)
+        n += 100
+        if utils.unbalancedForce() < tol:
+            break
+    return n
+
+
+def _add_spin(states, w):
+    """Add the angular velocity w (rad/s, about z) to every disc (``states``: their State objects)."""
+    if w != 0.0:
+        dw = Vector3(0, 0, w)
+        for st in states:
+            st.angVel = st.angVel + dw
+
+
+def _deform(dH, ns, states):
+    """Deform the current scene by the gradient increment dH (2x2) in ns DEM steps.
+
+    (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf.
+    ``states``: the State of every disc of the scene (see RVE._body_states).  Returns
+    (error of the applied increment, spin): the discs keep the cell's spin (rad/s)
+    in their angular velocities until it is taken off with ``_add_spin(states, -spin)``,
+    which must happen before any further DEM step (most trials are discarded first).
+    """
+    f0 = Matrix3(O.cell.trsf)  # minieigen: numpy conversions of the cell's matrices cost 0.06 ms each
+    inc = np.eye(3)
+    inc[:2, :2] += dH
+    lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
+    spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
+    O.cell.velGrad = _m3(lgrad)
+    _steps(1)                # this step still runs at the old (zero) rate: YADE's one-step lag
+    _add_spin(states, spin)  # discs turn with the cell's rigid rotation: objectivity
+    _steps(ns - 1)
+    O.cell.velGrad = Matrix3.Zero
+    _steps(1)                # ... the ns-th step of lgrad; the next step runs at zero rate
+    applied = O.cell.trsf * f0.inverse()  # I + the increment actually applied
+    return max(abs(applied[i, j] - inc[i, j]) for i in range(3) for j in range(3)), spin
+
+
+def _m3(a):
+    return Matrix3(*[float(x) for x in np.asarray(a).ravel()])
