@@ -21,20 +21,12 @@ from yade_rve.files import read_csv, save_figure
 
 from .conditions import Dirichlet, Pressure
 from .rve_files import prepared_rve, yade_rve
-from .specimen import Specimen, rectangle_edges, rectangle_mesh
+from .specimen import RectangleSpecimen, rectangle_edges
 
 
 @dataclass
-class BiaxialSpecimen(Specimen):
-    width: float = 0.05
-    height: float = 0.10
-    nx: int = 1
-    ny: int = 2
-    pressure: float = 1.0e5
+class BiaxialSpecimen(RectangleSpecimen):
     strain_per_step: float = 1e-3  # axial compression per load step (positive number)
-
-    def mesh(self, comm):
-        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
 
     def boundaries(self):
         tol = 1e-9 * max(self.width, self.height)

@@ -29,7 +29,7 @@ class NewtonOptions:
     """Tolerances: residual relative to the internal/reaction force scale, and the last displacement
     correction relative to the load step's displacement increment (a sub-step's increment / its fraction)."""
     rtol: float = 1e-3
-    utol: float = 1e-2
+    utol: float = 3e-2
     max_iter: int = 15
     max_cuts: int = 4
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"

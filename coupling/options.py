@@ -34,7 +34,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
                          "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
-    ap.add_argument("--utol", type=float, default=1e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
+    ap.add_argument("--utol", type=float, default=3e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
     ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
     ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],

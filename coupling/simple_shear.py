@@ -38,16 +38,14 @@ from yade_rve.files import read_csv, save_figure
 
 from .rve_files import prepared_rve, yade_rve
 from .conditions import Dirichlet, Platen, Pressure
-from .specimen import Specimen, rectangle_edges, rectangle_mesh
+from .specimen import RectangleSpecimen, rectangle_edges
 
 
 @dataclass
-class SimpleShearSpecimen(Specimen):
+class SimpleShearSpecimen(RectangleSpecimen):
     width: float = 0.15
-    height: float = 0.10
     nx: int = 15
     ny: int = 10
-    pressure: float = 1.0e5
     amplitude: float = 3.0e4       # Pa (shear stress), or a shear strain with constant_volume
     cycles: int = 2
     shear_per_step: float = 1e-3   # shear strain increment of a full load step
@@ -60,9 +58,6 @@ class SimpleShearSpecimen(Specimen):
         self.direction, self.reversals = 1.0, 0
         self.tau_start = 0.0
         self.p0, self.liquefied_at = None, None
-
-    def mesh(self, comm):
-        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
 
     def boundaries(self):
         edges = rectangle_edges(self.width, self.height)

@@ -5,6 +5,8 @@ response, load control per step, when to stop, which Gauss points get micro
 output), with the rectangle helpers the 2D scenes share.  The scenes:
 :mod:`coupling.biaxial`, :mod:`coupling.simple_shear`, :mod:`coupling.cavity`.
 """
+from dataclasses import dataclass
+
 import numpy as np
 from dolfinx import mesh as dmesh
 
@@ -57,3 +59,16 @@ class Specimen:
         dilated), from their coordinates (n, 2), accumulated deviatoric strain and void ratio."""
         return {"least_sheared": int(np.argmin(deviatoric)), "most_sheared": int(np.argmax(deviatoric)),
                 "most_dilated": int(np.argmax(void_ratio))}
+
+
+@dataclass
+class RectangleSpecimen(Specimen):
+    """A W x H rectangle (m) of nx x ny quadrilaterals under a confining pressure (Pa, compression positive)."""
+    width: float = 0.05
+    height: float = 0.10
+    nx: int = 1
+    ny: int = 2
+    pressure: float = 1.0e5
+
+    def mesh(self, comm):
+        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)

@@ -1,6 +1,5 @@
 """The yade-batch RVE job with faults injected (see tests.faults): run by yade-batch in its place."""
 import os
-import runpy
 import sys
 
 ROOT = os.environ.get("YADE_RVE_ROOT")
@@ -17,7 +16,8 @@ import faults  # noqa: E402
 gp = tuple(int(x) for x in os.path.basename(table.state).split(".")[0].split("_")[1:3])
 fault = faults.injected(gp)
 faults.fire(fault)
-runpy.run_path(os.path.join(ROOT, "yade_rve", "batch_job.py"), run_name="__main__")
+job = os.path.join(ROOT, "yade_rve", "batch_job.py")
+exec(compile(open(job).read(), job, "exec"), globals())  # as YADE runs a script (its labels need the builtins)
 if fault == "garble":
     with open(table.result, "wb") as f:
         f.write(b"garbage")

@@ -12,6 +12,7 @@ real = worker.evaluate_one
 
 
 def evaluate_one(rve, gp, dH, out):
+    print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)  # before the fault: names the culprit
     fault = faults.injected(gp)
     if fault == "garble":
         out.write(b"\x01" * 64)
