@@ -15,7 +15,7 @@ from mpi4py import MPI
 
 from yade_rve.files import atomic_write_text, write_csv
 
-from .quadrature import cell_function
+from .xdmf import FieldSeries
 
 
 def versions():
@@ -30,30 +30,22 @@ def versions():
 
 
 class FieldWriter:
-    """fields.xdmf: the initial mesh, the total displacement (warp by it in ParaView) and DG0 cell fields."""
+    """fields.xdmf: on the initial mesh, one dataset per time step with the total displacement (nodal: warp by
+    it in ParaView) and every cell field (:mod:`coupling.xdmf`)."""
 
     def __init__(self, solver, path):
-        from dolfinx import fem, io
-        self.solver, self.fem = solver, fem
-        self.V0 = fem.FunctionSpace(solver.msh, ("DG", 0))
-        self.T0 = fem.TensorFunctionSpace(solver.msh, ("DG", 0))
+        from dolfinx import fem
+        self.solver = solver
         self.total = fem.Function(solver.V)
-        degree = solver.msh.geometry.cmap.degree
-        self.disp = fem.Function(fem.VectorFunctionSpace(solver.msh, ("CG", degree)), name="displacement")
-        self.file = io.XDMFFile(solver.comm, path, "w")
-        self.file.write_mesh(solver.msh)
+        self.series = FieldSeries(solver.msh, path)
 
     def write(self, t, u, cells):
         """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
         self.total.x.array[:] = u
-        self.disp.interpolate(self.total)  # into the geometry's Lagrange space (e.g. from serendipity)
-        self.file.write_function(self.disp, t)
-        for name, values in cells.items():
-            space = self.T0 if np.ndim(values) > 1 else self.V0
-            self.file.write_function(cell_function(space, values, name), t)
+        self.series.write(t, {"displacement": self.solver.configuration.nodal_values(self.total)}, cells)
 
     def close(self):
-        self.file.close()
+        self.series.close()
 
 
 def cell_fields(solver, acc_dev, micro):

@@ -77,14 +77,3 @@ class QuadratureMap:
         v = np.asarray(values).reshape((self.n_own, self.nq) + np.shape(values)[1:])
         w = self.weights / self.weights.sum()
         return np.tensordot(w, v, axes=([0], [1]))
-
-
-def cell_function(V0, values, name):
-    """A DG0 function on space V0 with one value per owned cell (ghosts updated)."""
-    f = fem.Function(V0, name=name)
-    bs = V0.dofmap.index_map_bs
-    n_own = len(values)
-    dofs = V0.dofmap.list.array[:n_own]
-    f.x.array[(dofs[:, None] * bs + np.arange(bs)).ravel()] = np.asarray(values, float).reshape(n_own, -1).ravel()
-    f.x.scatter_forward()
-    return f

@@ -3,6 +3,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,11 +44,42 @@ def small_rve(cache):
     return prepared_rve(60, 1e5, seed=2)
 
 
-def paraview_fields(path):
-    """(cell field names, point field names, time values) of an XDMF file as ParaView's reader sees them."""
-    code = ("from paraview.simple import *\n"
-            f"r = XDMFReader(FileNames=[{str(path)!r}]); r.UpdatePipeline()\n"
-            "print('FIELDS', sorted(r.CellData.keys()), sorted(r.PointData.keys()), list(r.TimestepValues))")
-    p = subprocess.run(["pvpython", "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
-    line = [l for l in p.stdout.splitlines() if l.startswith("FIELDS")][-1]
-    return eval(line[7:].replace("] [", "], [").join(["(", ")"]))
+FIELDS = {"stress", "p", "q", "void_ratio", "deviatoric_strain", "particle_rotation", "coordination",
+          "fabric_anisotropy"}
+
+
+def fields_as_read(path, field="deviatoric_strain"):
+    """fields.xdmf as meshio and as ParaView (pvpython: open, Warp By Vector, colour by ``field``) read it.
+
+    Returns (meshio: dict of points, cell type, cell count, steps, and per step (time, point fields, cell
+    fields)), ParaView: dict from tests/paraview_check.py)."""
+    import json
+    import meshio
+    with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
+        points, cells = reader.read_points_cells()
+        steps = [reader.read_data(k) for k in range(reader.num_steps)]
+    ms = dict(points=points, cell_type=cells[0].type, cells=len(cells[0].data), steps=steps)
+    p = subprocess.run(["pvpython", str(ROOT / "tests" / "paraview_check.py"), str(path), field],
+                       capture_output=True, text=True, timeout=300, env=ENV)
+    line = [l for l in p.stdout.splitlines() if l.startswith("RESULT ")]
+    assert line, p.stdout[-2000:] + p.stderr[-2000:]
+    return ms, json.loads(line[-1][7:])
+
+
+def check_one_dataset_per_step(path, cell_type, n_cells, times):
+    """The layout a user opens: one dataset per time step with the displacement and every cell field,
+    which ParaView warps and colours (the colour range equal to the data's, read by meshio)."""
+    ms, pv = fields_as_read(path)
+    assert ms["cell_type"] == cell_type and ms["cells"] == n_cells
+    assert [t for t, _, _ in ms["steps"]] == times
+    for t, point, cell in ms["steps"]:
+        assert set(point) == {"displacement"} and set(cell) == FIELDS, (t, set(point), set(cell))
+    assert pv["reader_type"] == "vtkUnstructuredGrid" == pv["warped_type"]  # one dataset, not blocks
+    assert set(pv["cell_arrays"]) == FIELDS and pv["point_arrays"] == ["displacement"] and pv["times"] == times
+    last = ms["steps"][-1][2]["deviatoric_strain"][0]
+    assert np.allclose(pv["range"], [last.min(), last.max()], rtol=1e-12, atol=0) and last.max() > 0
+    u = ms["steps"][-1][1]["displacement"]
+    warped = ms["points"][:, :2] + u[:, :2]
+    assert np.allclose(pv["bounds"][:4], [warped[:, 0].min(), warped[:, 0].max(), warped[:, 1].min(),
+                                          warped[:, 1].max()], rtol=1e-9, atol=1e-12)
+    return ms

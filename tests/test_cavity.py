@@ -5,7 +5,7 @@ import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from conftest import ROOT, paraview_fields, run_py
+from conftest import ROOT, check_one_dataset_per_step, run_py
 
 R_IN, R_OUT = 0.015, 0.15
 
@@ -96,15 +96,7 @@ def test_short_multiscale_cavity_run(tmp_path, cache):
     assert abs(r["differential_pressure"][0]) < 0.02 * 1e5
     assert np.all(np.diff(r["differential_pressure"]) > 0) and r["differential_pressure"][-1] > 0.05e5
     assert np.allclose(r["inflation"], np.arange(4) * 0.0002, atol=2e-6)
-    import meshio
-    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:  # nine-node cells, 4 time steps
-        points, cells = reader.read_points_cells()
-        assert cells[0].type == "quad9" and len(cells[0].data) == 4 and reader.num_steps >= 4
-        _, point_data, cell_data = reader.read_data(reader.num_steps - 1)
-        assert cell_data or point_data
-    cell, point, times = paraview_fields(out / "fields.xdmf")
-    assert {"deviatoric_strain", "void_ratio", "particle_rotation", "stress"} <= set(cell)
-    assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
+    check_one_dataset_per_step(out / "fields.xdmf", "quad9", 4, [0.0, 1.0, 2.0, 3.0])  # nine-node cells
 
 
 @pytest.mark.parametrize("opts,name", [(["--inflation", "0"], "--inflation"), (["--grading", "-2"], "--grading"),

@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ENV, PY, ROOT, paraview_fields, run_py
+from conftest import ENV, PY, ROOT, check_one_dataset_per_step, fields_as_read, run_py
 from yade_rve.files import read_csv
 
 
@@ -106,20 +106,9 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
 
 
 @pytest.mark.slow
-def test_fields_xdmf_reads_back_as_cell_data(short_run):
-    import meshio
+def test_fields_xdmf_is_one_dataset_per_step(short_run):
     out, _ = short_run
-    # meshio sees the mesh and one temporal collection (dolfinx writes one per field)
-    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
-        points, cells = reader.read_points_cells()
-        assert len(points) == 4 and cells[0].type == "quad" and len(cells[0].data) == 1
-        t, point_data, cell_data = reader.read_data(reader.num_steps - 1)
-        assert point_data or cell_data
-    # ParaView sees every field, as cell data, at every step
-    cell, point, times = paraview_fields(out / "fields.xdmf")
-    assert {"stress", "p", "q", "void_ratio", "deviatoric_strain", "particle_rotation", "coordination",
-            "fabric_anisotropy"} <= set(cell)
-    assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
+    check_one_dataset_per_step(out / "fields.xdmf", "quad", 1, [0.0, 1.0, 2.0, 3.0])
 
 
 @pytest.mark.slow
@@ -199,6 +188,13 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
         runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
     a, b = runs
     assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 16  # each once
+    # fields.xdmf written from 2 ranks: the same mesh and fields as the serial file
+    (f1, _), (f2, _) = (fields_as_read(tmp_path / f"r{n}" / "fields.xdmf") for n in (1, 2))
+    assert np.array_equal(f1["points"], f2["points"]) and len(f1["steps"]) == len(f2["steps"]) == 3
+    for (t1, p1, c1), (t2, p2, c2) in zip(f1["steps"], f2["steps"]):
+        assert t1 == t2 and np.allclose(p1["displacement"], p2["displacement"], rtol=1e-8, atol=1e-15)
+        for name in c1:
+            assert np.allclose(c1[name][0], c2[name][0], rtol=1e-8, atol=1e-12), name
     for col in a:
         if col in ("wall_seconds",):
             continue
