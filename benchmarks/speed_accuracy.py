@@ -169,33 +169,50 @@ def report(rows):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     studies = list(dict.fromkeys(r["study"] for r in rows))
-    fig, axes = plt.subplots(1, len(studies), figsize=(6.2 * len(studies), 4.6), squeeze=False)
-    for ax, study in zip(axes[0], studies):
-        mine = [r for r in rows if r["study"] == study]
-        comparable = [r for r in mine if r["knob"] != "particles"]  # same error definition
-        unique = list({(r["wall_seconds"], r["qp_rms"]): r for r in comparable}.values())
+    panels = [(study, False) for study in studies] + [(s, True) for s in studies
+                                                       if any(r["knob"] == "particles" for r in rows if r["study"] == s)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.2), squeeze=False)
+    titles = {"single_element": f"single element to {100 * STRAIN:g} %: error vs pure DEM at rate 3e-6",
+              "biaxial": f"2 x 4 biaxial, 100 discs, to {100 * BIAXIAL_STRAIN:g} %: error vs its finest run"}
+    for ax, (study, sizes) in zip(axes[0], panels):
+        mine = [r for r in rows if r["study"] == study and (r["knob"] == "particles") == sizes]
+        unique = list({(r["wall_seconds"], r["qp_rms"]): r for r in mine}.values())
         front = [unique[i] for i in pareto([(r["wall_seconds"], r["qp_rms"]) for r in unique])]
+        markers = iter("osD^vP*Xh<>")
         for knob in dict.fromkeys(r["knob"] for r in mine):
-            pts = [r for r in mine if r["knob"] == knob]
-            ax.plot([r["wall_seconds"] for r in pts], [100 * r["qp_rms"] for r in pts], "o-", ms=5, label=knob)
+            pts = sorted([r for r in mine if r["knob"] == knob], key=lambda r: r["wall_seconds"])
+            ax.plot([r["wall_seconds"] for r in pts], [100 * r["qp_rms"] for r in pts], "-", marker=next(markers),
+                    ms=7, lw=1, label=knob)
             for r in pts:
+                if r["default"] and not sizes:
+                    continue  # every knob's default is the same run: the star
                 ax.annotate(f"{r['value']:g}" if isinstance(r["value"], float) else str(r["value"]),
-                            (r["wall_seconds"], 100 * r["qp_rms"]), fontsize=6, xytext=(3, 2),
+                            (r["wall_seconds"], 100 * r["qp_rms"]), fontsize=8, xytext=(5, 4),
                             textcoords="offset points")
-        d = [r for r in mine if r["default"]][0]
-        ax.plot(d["wall_seconds"], 100 * d["qp_rms"], "*", color="k", ms=16, mfc="none", label="default")
-        f = sorted(front, key=lambda r: r["wall_seconds"])
-        ax.plot([r["wall_seconds"] for r in f], [100 * r["qp_rms"] for r in f], "k:", lw=1, label="Pareto front")
+        if not sizes:
+            d = [r for r in mine if r["default"]][0]
+            ax.plot(d["wall_seconds"], 100 * d["qp_rms"], "*", color="k", ms=18, mfc="none", label="default")
+            f = sorted(front, key=lambda r: r["wall_seconds"])
+            ax.plot([r["wall_seconds"] for r in f], [100 * r["qp_rms"] for r in f], "k:", lw=1, label="Pareto front")
+            ax.set_title(titles[study], fontsize=10)
+            ax.set_ylabel("q/p relative RMS error (%)")
+        else:
+            ax.set_title("RVE size (discs): seed-to-seed scatter of the pure-DEM q/p\n"
+                         "against the mean of three 800-disc seeds, to 3 %", fontsize=10)
+            ax.set_ylabel("q/p relative RMS scatter (%)")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall seconds of the run (after set-up)")
-        ax.set_ylabel("q/p relative RMS error (%)")
-        ax.set_title({"single_element": f"single element to {100 * STRAIN:g} % vs pure DEM (rate 3e-6)",
-                      "biaxial": f"2x4 biaxial, 100 discs, to {100 * BIAXIAL_STRAIN:g} % vs its finest run"}[study],
-                     fontsize=9)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            axis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.tick_params(which="minor", labelsize=7)
+        ax.legend(fontsize=8, loc="best")
+        if sizes:
+            continue
         on_front = any(r["default"] for r in front)
         print(f"\n{study}: | knob | value | q/p error (%) | volumetric (%) | wall (s) | s per step | evaluations "
               "per step | s per evaluation | on the front |")
@@ -211,6 +228,7 @@ def report(rows):
                                      f"{100 * r['qp_rms']:.2f} %)" for r in f))
     from yade_rve.files import save_figure
     from runner import RESULTS
+    fig.suptitle("cost and accuracy of each knob (measured before issue 15)", fontsize=11)
     save_figure(fig, os.path.join(RESULTS, "speed_accuracy.png"), dpi=90)
     print("wrote", os.path.join(RESULTS, "speed_accuracy.png"))
 

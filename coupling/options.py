@@ -48,6 +48,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                     help="continue the run in DIR (default: --out) from its last complete checkpoint")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
+    ap.add_argument("--no-render", dest="render", action="store_false",
+                    help="skip the ParaView pictures of the last step (made with the micro output)")
     ap.add_argument("--no-reference", action="store_true", help="skip the pure-DEM reference run")
     return ap
 

@@ -144,5 +144,19 @@ def run(specimen, args, title):
     if args.backend != "elastic" and args.micro:
         micro_output(solver, specimen, out, acc_dev, k)
     solver.close()
+    if comm.rank == 0 and args.micro and getattr(args, "render", True):
+        pictures(out, log)
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+def pictures(out, log):
+    """Render the last step with ParaView (coupling.render) if it can run here; else say how."""
+    from . import render
+    t0 = time.perf_counter()
+    pngs, why = render.render(out)
+    if why:
+        log(f"  no pictures rendered ({why}); install paraview, xvfb and xauth, then: "
+            f"scripts/py -m coupling.render {out}")
+    else:
+        log(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} in {time.perf_counter() - t0:.1f} s")

@@ -106,6 +106,20 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
 
 
 @pytest.mark.slow
+def test_pictures_of_the_last_step_are_rendered(short_run):
+    """The run ends with ParaView renders (coupling.render, pvpython under xvfb-run): the deformed specimen
+    coloured by three cell fields and the force chains of the micro output's RVEs at the last step."""
+    import matplotlib.image
+    out, log = short_run
+    names = {f"fields_{f}.png" for f in ("deviatoric_strain", "void_ratio", "particle_rotation")}
+    names |= {f"force_chains_{role}_step3.png" for role in ("least_sheared", "most_sheared", "most_dilated")}
+    assert {p.name for p in (out / "render").glob("*.png")} == names and "rendered 6 pictures" in log
+    for name in names:
+        img = matplotlib.image.imread(out / "render" / name)[..., :3]
+        colours = len(np.unique((img.reshape(-1, 3) * 255).astype(int), axis=0))
+        assert img.shape[0] >= 700 and colours > 20, (name, img.shape, colours)  # a picture, not a blank frame
+
+
 def test_fields_xdmf_is_one_dataset_per_step(short_run):
     out, _ = short_run
     check_one_dataset_per_step(out / "fields.xdmf", "quad", 1, [0.0, 1.0, 2.0, 3.0])
