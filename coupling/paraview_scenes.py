@@ -68,14 +68,16 @@ def force_chains(micro, name, render_dir):
     glyph.ScaleFactor = 2.0  # the sphere source has unit diameter
     glyph.GlyphMode = "All Points"
     gd = Show(glyph, v)
-    gd.DiffuseColor = gd.AmbientColor = [0.85, 0.85, 0.85]
+    gd.DiffuseColor = gd.AmbientColor = [0.8, 0.8, 0.8]
+    gd.Opacity = 0.25  # the chains run through the discs' centres: see them through the discs
     ColorBy(gd, None)
     tubes = Tube(Input=CellDatatoPointData(Input=chains))
     tubes.Scalars = ["POINTS", "force_n"]
     tubes.VaryRadius = "By Scalar"
     lo, hi = chains.CellData["force_n"].GetRange()
-    tubes.Radius = 0.0004
-    tubes.RadiusFactor = 6.0
+    tubes.Radius = 0.0003
+    tubes.RadiusFactor = 8.0
+    tubes.NumberofSides = 12
     td = Show(tubes, v)
     ColorBy(td, ("POINTS", "force_n"))
     lut = GetColorTransferFunction("force_n")
