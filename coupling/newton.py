@@ -45,6 +45,7 @@ class StepReport:
     fraction: float
     seconds: float
     cuts: int
+    dem_work: float = float("nan")  # the step's DEM work in evaluations of every RVE (set by the system)
 
 
 def aitken(omega, prev, raw):

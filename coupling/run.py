@@ -103,7 +103,7 @@ def run(specimen, args, title):
             acc_dev = solver.acc_dev  # accumulated over the step's accepted sub-steps
             micro = solver.micro
             resp = specimen.response(solver)
-            row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
+            row = dict(step=k, **resp, iterations=rep.iterations, dem_work=rep.dem_work, residual=rep.residual,
                        correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
@@ -124,8 +124,8 @@ def run(specimen, args, title):
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
-                f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; {specimen.summary(row)}; about {left:.0f} s left",
-                flush=True)
+                f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s; "
+                f"{specimen.summary(row)}; about {left:.0f} s left", flush=True)
     except (NonConvergence, FarmError) as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         fields.close()
@@ -139,6 +139,10 @@ def run(specimen, args, title):
                   **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
     summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
+    work = np.array([r.get("dem_work", np.nan) for r in rows[1:]], dtype=float)
+    timing.update(dem_work_mean=float(timing["dem_steps"] / timing["dem_steps_needed"])
+                  if timing["dem_steps_needed"] else float("nan"),  # this run's DEM work per step, in evaluations
+                  dem_work_max=float(np.nanmax(work)) if np.isfinite(work).any() else float("nan"))
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic" and args.micro:

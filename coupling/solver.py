@@ -52,7 +52,9 @@ class MultiscaleSolver:
             self.comm.allreduce(len(tangent), op=MPI.SUM), 1)  # Pa, mean of D11 and D22
         self.forms = mechanics_forms(self.q, self.du, self.boundaries, list(loads), list(platens), self.modulus,
                                      self.boundary_length)
-        self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0)
+        # dem_steps: DEM steps run by all RVEs; dem_steps_needed: those of the accepted evaluations alone
+        self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0, dem_steps=0.0,
+                           dem_steps_needed=0.0)
         self.linear = LinearizedProblem(self.forms, self.dirichlet.bcs, self.configuration, self.timing)
         self.newton = NewtonLoop(self, self.options, self.log)
         self.step_count = 0
@@ -169,10 +171,12 @@ class MultiscaleSolver:
         self.set_material(stress, tangent, dH)
         self._trial = (stress, tangent)
         steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
+        self.timing["dem_steps"] += steps
+        self._trial_steps = steps
         return f"DEM steps {steps:.0f}"
 
     def converged(self, fraction):
-        self._last = self._trial
+        self._last, self._last_steps = self._trial, self._trial_steps
         self.du_prev, self.frac_prev = self.du.x.array.copy(), fraction
         self.drive_prev = self.dirichlet.drive(fraction)
 
@@ -184,6 +188,7 @@ class MultiscaleSolver:
         the increment was solved on), move the mesh (updated Lagrangian); the increment from the new
         configuration is then zero, and the material's Piola stress its Cauchy stress."""
         self.acc_dev = self.acc_dev + voigt.deviatoric_increment(self.q.gradient(self.du))
+        self.timing["dem_steps_needed"] += self._last_steps
         self.micro = self.farm.commit()
         self.stress_conv, self.tangent_conv = self._last
         self.u.x.array[:] += self.du.x.array
@@ -193,8 +198,16 @@ class MultiscaleSolver:
 
     # -- the load step ---------------------------------------------------------
     def step(self, fraction=1.0, check=None):
-        """Advance one load step of ``fraction`` x the prescribed increments (see NewtonLoop.step)."""
-        return self.newton.step(fraction, check)
+        """Advance one load step of ``fraction`` x the prescribed increments (see NewtonLoop.step).
+
+        The report's ``dem_work`` is the step's DEM work in evaluations: the DEM steps all its RVE
+        evaluations ran (predictor, iterations, failed attempts before cuts, perturbations) over those of
+        one evaluation of every RVE at each accepted (sub)step's increment (NaN without DEM)."""
+        run0, needed0 = self.timing["dem_steps"], self.timing["dem_steps_needed"]
+        report = self.newton.step(fraction, check)
+        needed = self.timing["dem_steps_needed"] - needed0
+        report.dem_work = (self.timing["dem_steps"] - run0) / needed if needed > 0 else float("nan")
+        return report
 
     def close(self):
         self.farm.close()

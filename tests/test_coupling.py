@@ -101,6 +101,15 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
         assert sorted(os.listdir(ck / "states")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
         assert (ck / "COMPLETE").exists() and (ck / "fem_rank0.npz").exists()
     assert "iteration 1: residual" in log and "load step 3/3" in log and "left" in log
+    # DEM work: the accepted evaluations of each step ran, per RVE, ceil(|dH_yy| / rate) + 1 DEM steps
+    # (one for YADE's lag), dH_yy = dh / h of the homogeneous element; every evaluation counts in the total
+    timing = json.load(open(out / "timing.json"))
+    h = 1 + r["axial_strain"]
+    needed = sum(4 * (np.ceil(abs(h[k] - h[k - 1]) / h[k - 1] / 1e-5 - 1e-9) + 1) for k in (1, 2, 3))
+    assert abs(timing["dem_steps_needed"] - needed) <= 12, (timing["dem_steps_needed"], needed)
+    assert np.all(r["dem_work"][1:] >= 1) and np.all(r["dem_work"][1:] <= 2 * r["iterations"][1:])
+    assert timing["dem_work_mean"] == pytest.approx(timing["dem_steps"] / timing["dem_steps_needed"])
+    assert "DEM work" in log
     cfg = json.load(open(out / "config.json"))
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
 
