@@ -143,10 +143,15 @@ class BatchFarm:
             if os.path.exists(p):
                 os.remove(p)
 
-    def save_states(self, folder):
+    def save_states(self, folder, keys=None, suffix=".xml.bz2"):
+        """Copy the converged .xml.bz2 states of ``keys`` (default: all) into ``folder`` (``suffix`` ignored:
+        this farm's states are files already)."""
         os.makedirs(folder, exist_ok=True)
-        for k in self.keys:
-            shutil.copyfile(self._path("states", k), os.path.join(folder, exchange.state_file_name(k)))
+        paths = {}
+        for k in (self.keys if keys is None else [gp_key(k) for k in keys]):
+            paths[k] = os.path.join(folder, exchange.state_file_name(k))
+            shutil.copyfile(self._path("states", k), paths[k])
+        return paths
 
     def close(self):
         pass

@@ -18,6 +18,30 @@ import numpy as np
 from yade_rve.files import atomic_write_text
 
 PREFIX = "step_"
+WRITE_SECONDS = 0.35  # measured cost of one 400-disc .xml.bz2 state, for the first checkpoint's estimate
+
+
+class Policy:
+    """When to checkpoint: every ``every`` steps and at the last (``every`` = 0: never), or by default by wall
+    time: once ``minutes`` have passed since the start or the last checkpoint and 20 x that checkpoint's
+    cost (before the first: its estimate from ``states`` files over ``writers`` processes), so that
+    checkpoints take at most 5 % of a run.  The decision is rank 0's, broadcast over ``comm``."""
+
+    def __init__(self, every, minutes, states, writers, comm):
+        import time
+        self.every, self.interval, self.comm, self.clock = every, 60.0 * minutes, comm, time.monotonic
+        self.cost = WRITE_SECONDS * states / max(writers, 1)
+        self.since = self.clock()
+
+    def due(self, k, last):
+        if self.every is not None:
+            return bool(self.every) and (k % self.every == 0 or last)
+        wait = max(self.interval, 20.0 * self.cost)
+        return bool(self.comm.bcast(self.clock() - self.since >= wait, root=0))
+
+    def done(self, seconds):
+        self.cost = self.comm.bcast(seconds, root=0)
+        self.since = self.clock()
 
 
 def folder(out, k):
@@ -57,8 +81,7 @@ def save(out, k, solver, acc_dev, history, rows, keep):
         atomic_write_text(os.path.join(tmp, "COMPLETE"), "ok\n")
         done = completed(out)
         for old in done[:-keep] if keep > 0 else []:
-            if old[0] != 1:  # step 1 stays: the micro output compares first and last steps
-                shutil.rmtree(old[1], ignore_errors=True)
+            shutil.rmtree(old[1], ignore_errors=True)
     comm.barrier()
 
 

@@ -54,9 +54,10 @@ class ElasticFarm:
     def revert(self):
         self._trial = None
 
-    def save_states(self, folder):
+    def save_states(self, folder, keys=None, suffix=None):
         os.makedirs(folder, exist_ok=True)
         np.save(os.path.join(folder, "elastic_stress.npy"), self.stress)
+        return {}
 
     def close(self):
         pass

@@ -41,10 +41,13 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
                     help="relaxation of the Newton corrections (Aitken / Irons-Tuck) or plain corrections")
     ap.add_argument("--no-predictor", dest="predictor", action="store_false",
                     help="start each step from zero instead of the previous step's increment")
-    ap.add_argument("--checkpoint-every", type=int, default=5,
-                    help="checkpoint every K steps and at the last (0: none, except the first and last "
-                         "steps' RVE states that the micro output needs)")
-    ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept (plus step 1)")
+    ap.add_argument("--checkpoint-every", type=int, default=None,
+                    help="checkpoint every K steps and at the last (0: none); default: by wall time, see "
+                         "--checkpoint-minutes")
+    ap.add_argument("--checkpoint-minutes", type=float, default=10.0,
+                    help="default policy: a checkpoint once this many minutes, and at least 20 x the last "
+                         "checkpoint's cost, have passed since the last one (at most 5 %% of the run)")
+    ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                     help="continue the run in DIR (default: --out) from its last complete checkpoint")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
@@ -93,8 +96,10 @@ def validate(args):
         bad("--max-cuts", f"must be at least 0, got {args.max_cuts}")
     if args.max_iter < 1:
         bad("--max-iter", f"must be at least 1, got {args.max_iter}")
-    if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
+    if (args.checkpoint_every is not None and args.checkpoint_every < 0) or args.keep_checkpoints < 1:
         bad("--checkpoint-every/--keep-checkpoints", "must be >= 0 and >= 1")
+    if not args.checkpoint_minutes > 0:
+        bad("--checkpoint-minutes", f"must be positive, got {args.checkpoint_minutes}")
     if isinstance(args.resume, str):
         args.out = args.resume
     out = os.path.abspath(args.out)

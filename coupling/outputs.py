@@ -68,26 +68,39 @@ def write_response(path, rows):
     write_csv(path, rows)
 
 
-def micro_output(solver, specimen, out, acc_dev, last_step):
-    """Force-chain VTK and rose diagrams of the specimen's chosen Gauss points (``micro_points``;
-    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/``
-    (made by the YADE side)."""
-    from . import checkpoint
+def micro_output(solver, specimen, out, acc_dev, last_step, states_of):
+    """Force-chain VTK, rose diagrams and states of the specimen's chosen Gauss points (``micro_points``;
+    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/`` (made by
+    the YADE side).  The first step's states come from the fast binary copies saved then (``states_of(out,
+    1)``), the last step's are written now for the chosen points only.  Collective."""
     from .rve_files import yade_rve
     from yade_rve.exchange import state_file_name
     comm = solver.comm
     rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"],
                                         solver.q.coordinates()]), root=0)
+    picks = None
+    if comm.rank == 0:
+        rows = np.vstack(rows)
+        picks = {role: (i, (int(rows[i, 0]), int(rows[i, 1])))
+                 for role, i in specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3]).items()}
+    picks = comm.bcast(picks, root=0)
+    mine = {tuple(map(int, g)) for g in solver.q.gps}
+    solver.farm.save_states(states_of(out, last_step), keys=[gp for _, gp in picks.values() if gp in mine])
+    comm.barrier()
     if comm.rank != 0:
         return
-    rows = np.vstack(rows)
-    picks = specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3])
     lines = ["role,cell,point,deviatoric_strain,void_ratio"]
-    for role, i in picks.items():
-        gp = (int(rows[i, 0]), int(rows[i, 1]))
+    for role, (i, gp) in picks.items():
         lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
         for step in sorted({1, last_step}):
-            state = os.path.join(checkpoint.folder(out, step), "states", state_file_name(gp))
+            folder = states_of(out, step)
+            state = next((p for p in (os.path.join(folder, state_file_name(gp, s)) for s in (".xml.bz2", ".bin"))
+                          if os.path.exists(p)), None)
+            if state is None:  # e.g. a run resumed from an older version's checkpoint
+                print(f"  micro output: no state of Gauss point {gp} at step {step}; skipped", flush=True)
+                continue
             yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
                      "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
     atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")
+    import shutil
+    shutil.rmtree(os.path.dirname(states_of(out, 1)), ignore_errors=True)

@@ -279,12 +279,18 @@ class PersistentFarm:
         if not self.pool.broken:
             self._to_all("revert")
 
-    def save_states(self, folder):
+    def save_states(self, folder, keys=None, suffix=".xml.bz2"):
+        """Write the converged states of ``keys`` (default: all) as ``folder/rve_<cell>_<point><suffix>`` (the
+        format follows the suffix: ".bin" is YADE's fast binary).  A save of all RVEs becomes the base that
+        faulty workers are recovered from."""
         os.makedirs(folder, exist_ok=True)
-        paths = {k: os.path.join(folder, exchange.state_file_name(k)) for k in self.keys}
-        self.pool.all({w: exchange.request("save", paths={k: paths[k] for k in ks})
-                       for w, ks in self._by_worker(self.keys).items()}, "save")
-        self.pool.base, self.pool.history = paths, []
+        keys = self.keys if keys is None else [gp_key(k) for k in keys]
+        paths = {k: os.path.join(folder, exchange.state_file_name(k, suffix)) for k in keys}
+        self.pool.all({w: exchange.request("save", paths={k: paths[k] for k in ks if k in paths})
+                       for w, ks in self._by_worker(self.keys).items() if any(k in paths for k in ks)}, "save")
+        if len(keys) == len(self.keys):
+            self.pool.base, self.pool.history = paths, []
+        return paths
 
     def close(self):
         self.pool.close()

@@ -2,8 +2,8 @@
 their progress lines and the outputs of :mod:`coupling.outputs`.
 
 Output folder contents: ``response.csv``, ``config.json`` (the full configuration and software versions),
-``fields.xdmf`` + ``.h5``, ``checkpoints/step_KKKKK/`` (every ``checkpoint_every`` steps, and the first and
-last: the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.checkpoint`),
+``fields.xdmf`` + ``.h5``, ``checkpoints/step_KKKKK/`` (by wall time, or every ``checkpoint_every`` steps:
+the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.checkpoint`),
 ``timing.json``, ``micro/``, ``logs/``.
 """
 import json
@@ -81,14 +81,15 @@ def run(specimen, args, title):
         first, history = 0, []
         acc_dev = solver.acc_dev
         prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
-        rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
-                     wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
+        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, correction=0.0,
+                     cuts=0, wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
         specimen.accepted(solver, rows[0], acc_dev)
         micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
     log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
     checkpoint_seconds = 0.0
+    policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
     try:
@@ -114,10 +115,14 @@ def run(specimen, args, title):
             fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
-            every = args.checkpoint_every
-            if (every and (k % every == 0 or last)) or ((k == 1 or last) and args.micro):
+            if k == 1 and args.micro:  # the first step's states for the micro output, in YADE's fast binary
+                tc = time.perf_counter()
+                solver.farm.save_states(micro_states(out, 1), suffix=".bin")
+                checkpoint_seconds += time.perf_counter() - tc
+            if policy.due(k, last):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
+                policy.done(time.perf_counter() - tc)
                 checkpoint_seconds += time.perf_counter() - tc
                 log(f"  checkpoint of step {k}: {n_gp} RVE states in {time.perf_counter() - tc:.1f} s", flush=True)
             elapsed = time.perf_counter() - t_start
@@ -146,12 +151,17 @@ def run(specimen, args, title):
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic" and args.micro:
-        micro_output(solver, specimen, out, acc_dev, k)
+        micro_output(solver, specimen, out, acc_dev, k, micro_states)
     solver.close()
     if comm.rank == 0 and args.micro and getattr(args, "render", True):
         pictures(out, log)
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+def micro_states(out, k):
+    """Folder of the RVE states of step k kept for the micro output (work files, removed at the end)."""
+    return os.path.join(out, "work", "micro_states", f"step_{k:05d}")
 
 
 def pictures(out, log):

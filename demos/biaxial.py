@@ -16,10 +16,10 @@ from coupling import options  # noqa: E402
 from coupling.biaxial import run_biaxial_with_reference  # noqa: E402
 
 QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)  # on the Pareto front (README)
-# a checkpoint of 512 RVEs writes 512 .xml.bz2 files (~100 s on 2 cores): every 25 steps, plus steps 1 and 100.
+# checkpoints by wall time (coupling.checkpoint.Policy): one of 512 RVEs writes 512 .xml.bz2 files (~100 s).
 # DEM rate 3e-5 strain per DEM step (the original authors used 1e-5): as accurate on the single element
 # (README, speed and accuracy) and a third of the DEM work, which brings the paper scale within an hour.
-PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3, checkpoint_every=25, dem_strain_rate=3e-5)
+PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3, dem_strain_rate=3e-5)
 
 
 def main(argv=None):
@@ -28,7 +28,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if "--paper" in argv:  # the paper's scale as defaults; options given explicitly still win
         ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"],
-                        strain_per_step=PAPER["strain"], checkpoint_every=PAPER["checkpoint_every"],
+                        strain_per_step=PAPER["strain"],
                         dem_strain_rate=PAPER["dem_strain_rate"])
     args = ap.parse_args(argv)
     options.validate(args)

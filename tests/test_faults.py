@@ -8,7 +8,8 @@ import pytest
 from conftest import ENV, PY, ROOT
 from yade_rve.files import read_csv
 
-# checkpoints at steps 1 and 3 only: a fault in step 3 must replay step 2 on the restarted worker
+# no checkpoints; the step-1 states saved for the micro output are the recovery base: a fault in step 3
+# must replay step 2 on the restarted worker
 SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no-reference",
          "--checkpoint-every", "0"]
 
@@ -53,11 +54,11 @@ def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
 
 @pytest.mark.slow
 def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
-    p = run(tmp_path / "o", fault="exit 0 2 10 always")
+    p = run(tmp_path / "o", "--checkpoint-every", "1", fault="exit 0 2 10 always")
     assert p.returncode == 4
     err = [l for l in p.stdout.splitlines() if l.startswith("error:")][-1]
     assert "Gauss point (0, 2)" in err and "rve_0_2.xml.bz2" in err and ".log" in err
-    ck = tmp_path / "o" / "checkpoints" / "step_00001"                                 # last checkpoint kept
+    ck = tmp_path / "o" / "checkpoints" / "step_00002"                                 # last checkpoint kept
     assert (ck / "COMPLETE").exists() and (ck / "states" / "rve_0_2.xml.bz2").exists()
     assert list(read_csv(tmp_path / "o" / "response.csv")["step"]) == [0, 1, 2]       # rows kept
 

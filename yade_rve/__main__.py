@@ -66,10 +66,11 @@ def parser():
     return ap
 
 
-def check_rve_file(path, name="--rve"):
-    """Exit 2 unless ``path`` is a complete YADE .xml.bz2 scene (checked before YADE starts)."""
+def check_rve_file(path, name="--rve", binary_ok=False):
+    """Exit 2 unless ``path`` is a complete YADE .xml.bz2 scene (checked before YADE starts); with
+    ``binary_ok`` a YADE binary state (.bin, the run's fast copies) is accepted if it exists."""
     from .files import rve_file_problem
-    problem = rve_file_problem(path)
+    problem = None if binary_ok and str(path).endswith(".bin") and os.path.isfile(path) else rve_file_problem(path)
     if problem:
         print(f"error: {name} {path}: {problem}", file=sys.stderr)
         sys.exit(2)
@@ -122,7 +123,7 @@ def main(argv=None):
         return 0
     if args.cmd == "references":
         return run_references(args)
-    check_rve_file(args.rve)
+    check_rve_file(args.rve, binary_ok=args.cmd == "micro")
     os.makedirs(args.out, exist_ok=True)
     if args.cmd == "micro":
         from . import micro_output

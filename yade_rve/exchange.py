@@ -62,9 +62,9 @@ def answer_failed(error):
     return {"ok": False, "error": error}
 
 
-def state_file_name(gp):
-    """File name of a Gauss point's converged RVE state."""
-    return f"rve_{int(gp[0])}_{int(gp[1])}.xml.bz2"
+def state_file_name(gp, suffix=".xml.bz2"):
+    """File name of a Gauss point's converged RVE state (``suffix``: YADE's format, .xml.bz2 the state format)."""
+    return f"rve_{int(gp[0])}_{int(gp[1])}{suffix}"
 
 
 def send(stream, obj):

@@ -33,10 +33,15 @@ def rose_data(bins=BINS):
 
 
 def write_micro(state_path, out_dir, name):
-    """Load ``state_path`` and write the VTK files and rose diagram of it into ``out_dir``."""
+    """Load ``state_path`` (any YADE format) and write the VTK files and rose diagram of it into ``out_dir``,
+    and the state itself as ``<name>.xml.bz2`` (the state format, for opening in YADE)."""
     from yade import export
+    from .files import atomic_path
     os.makedirs(out_dir, exist_ok=True)
     O.load(str(state_path))
+    if not str(state_path).endswith(".xml.bz2") or os.path.dirname(os.path.abspath(state_path)) != os.path.abspath(out_dir):
+        with atomic_path(os.path.join(out_dir, f"{name}.xml.bz2")) as tmp:
+            O.save(tmp)
     vtk = export.VTKExporter(os.path.join(out_dir, name))
     vtk.exportSpheres(what=dict(radius="b.shape.radius", rotation="b.state.rot()[2]"))
     vtk.exportInteractions(what=dict(force_n="i.phys.normalForce.norm()", force_s="i.phys.shearForce.norm()"))

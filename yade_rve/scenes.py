@@ -9,7 +9,7 @@ from .files import atomic_path, fast_copy_path
 def is_scene_string(state):
     """True for a scene string (``O.sceneToString()``), False for a file path."""
     return isinstance(state, (bytes, bytearray)) or (
-        isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml")))
+        isinstance(state, str) and not state.endswith((".bz2", ".gz", ".xml", ".bin")))
 
 
 _scratch = []
