@@ -15,7 +15,7 @@ from mpi4py import MPI
 
 from yade_rve.files import atomic_write_text, write_csv
 
-from .quadrature import cell_function
+from .xdmf import FieldSeries
 
 
 def versions():
@@ -30,30 +30,22 @@ def versions():
 
 
 class FieldWriter:
-    """fields.xdmf: the initial mesh, the total displacement (warp by it in ParaView) and DG0 cell fields."""
+    """fields.xdmf: on the initial mesh, one dataset per time step with the total displacement (nodal: warp by
+    it in ParaView) and every cell field (:mod:`coupling.xdmf`)."""
 
     def __init__(self, solver, path):
-        from dolfinx import fem, io
-        self.solver, self.fem = solver, fem
-        self.V0 = fem.FunctionSpace(solver.msh, ("DG", 0))
-        self.T0 = fem.TensorFunctionSpace(solver.msh, ("DG", 0))
+        from dolfinx import fem
+        self.solver = solver
         self.total = fem.Function(solver.V)
-        degree = solver.msh.geometry.cmap.degree
-        self.disp = fem.Function(fem.VectorFunctionSpace(solver.msh, ("CG", degree)), name="displacement")
-        self.file = io.XDMFFile(solver.comm, path, "w")
-        self.file.write_mesh(solver.msh)
+        self.series = FieldSeries(solver.msh, path)
 
     def write(self, t, u, cells):
         """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
         self.total.x.array[:] = u
-        self.disp.interpolate(self.total)  # into the geometry's Lagrange space (e.g. from serendipity)
-        self.file.write_function(self.disp, t)
-        for name, values in cells.items():
-            space = self.T0 if np.ndim(values) > 1 else self.V0
-            self.file.write_function(cell_function(space, values, name), t)
+        self.series.write(t, {"displacement": self.solver.configuration.nodal_values(self.total)}, cells)
 
     def close(self):
-        self.file.close()
+        self.series.close()
 
 
 def cell_fields(solver, acc_dev, micro):
@@ -76,26 +68,39 @@ def write_response(path, rows):
     write_csv(path, rows)
 
 
-def micro_output(solver, specimen, out, acc_dev, last_step):
-    """Force-chain VTK and rose diagrams of the specimen's chosen Gauss points (``micro_points``;
-    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/``
-    (made by the YADE side)."""
-    from . import checkpoint
+def micro_output(solver, specimen, out, acc_dev, last_step, states_of):
+    """Force-chain VTK, rose diagrams and states of the specimen's chosen Gauss points (``micro_points``;
+    Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/`` (made by
+    the YADE side).  The first step's states come from the fast binary copies saved then (``states_of(out,
+    1)``), the last step's are written now for the chosen points only.  Collective."""
     from .rve_files import yade_rve
     from yade_rve.exchange import state_file_name
     comm = solver.comm
     rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"],
                                         solver.q.coordinates()]), root=0)
+    picks = None
+    if comm.rank == 0:
+        rows = np.vstack(rows)
+        picks = {role: (i, (int(rows[i, 0]), int(rows[i, 1])))
+                 for role, i in specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3]).items()}
+    picks = comm.bcast(picks, root=0)
+    mine = {tuple(map(int, g)) for g in solver.q.gps}
+    solver.farm.save_states(states_of(out, last_step), keys=[gp for _, gp in picks.values() if gp in mine])
+    comm.barrier()
     if comm.rank != 0:
         return
-    rows = np.vstack(rows)
-    picks = specimen.micro_points(rows[:, 4:6], rows[:, 2], rows[:, 3])
     lines = ["role,cell,point,deviatoric_strain,void_ratio"]
-    for role, i in picks.items():
-        gp = (int(rows[i, 0]), int(rows[i, 1]))
+    for role, (i, gp) in picks.items():
         lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
         for step in sorted({1, last_step}):
-            state = os.path.join(checkpoint.folder(out, step), "states", state_file_name(gp))
+            folder = states_of(out, step)
+            state = next((p for p in (os.path.join(folder, state_file_name(gp, s)) for s in (".xml.bz2", ".bin"))
+                          if os.path.exists(p)), None)
+            if state is None:  # e.g. a run resumed from an older version's checkpoint
+                print(f"  micro output: no state of Gauss point {gp} at step {step}; skipped", flush=True)
+                continue
             yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
                      "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
     atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")
+    import shutil
+    shutil.rmtree(os.path.dirname(states_of(out, 1)), ignore_errors=True)

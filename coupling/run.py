@@ -2,8 +2,8 @@
 their progress lines and the outputs of :mod:`coupling.outputs`.
 
 Output folder contents: ``response.csv``, ``config.json`` (the full configuration and software versions),
-``fields.xdmf`` + ``.h5``, ``checkpoints/step_KKKKK/`` (every ``checkpoint_every`` steps, and the first and
-last: the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.checkpoint`),
+``fields.xdmf`` + ``.h5``, ``checkpoints/step_KKKKK/`` (by wall time, or every ``checkpoint_every`` steps:
+the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.checkpoint`),
 ``timing.json``, ``micro/``, ``logs/``.
 """
 import json
@@ -81,14 +81,15 @@ def run(specimen, args, title):
         first, history = 0, []
         acc_dev = solver.acc_dev
         prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
-        rows = [dict(step=0, **specimen.response(solver), iterations=0, residual=0.0, correction=0.0, cuts=0,
-                     wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
+        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, correction=0.0,
+                     cuts=0, wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
         specimen.accepted(solver, rows[0], acc_dev)
         micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
     log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
     checkpoint_seconds = 0.0
+    policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
     try:
@@ -103,7 +104,7 @@ def run(specimen, args, title):
             acc_dev = solver.acc_dev  # accumulated over the step's accepted sub-steps
             micro = solver.micro
             resp = specimen.response(solver)
-            row = dict(step=k, **resp, iterations=rep.iterations, residual=rep.residual,
+            row = dict(step=k, **resp, iterations=rep.iterations, dem_work=rep.dem_work, residual=rep.residual,
                        correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
@@ -114,18 +115,22 @@ def run(specimen, args, title):
             fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
-            every = args.checkpoint_every
-            if (every and (k % every == 0 or last)) or ((k == 1 or last) and args.micro):
+            if k == 1 and args.micro:  # the first step's states for the micro output, in YADE's fast binary
+                tc = time.perf_counter()
+                solver.farm.save_states(micro_states(out, 1), suffix=".bin")
+                checkpoint_seconds += time.perf_counter() - tc
+            if policy.due(k, last):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
+                policy.done(time.perf_counter() - tc)
                 checkpoint_seconds += time.perf_counter() - tc
                 log(f"  checkpoint of step {k}: {n_gp} RVE states in {time.perf_counter() - tc:.1f} s", flush=True)
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
-                f"{rep.cuts} cuts), {row['wall_seconds']:.1f} s; {specimen.summary(row)}; about {left:.0f} s left",
-                flush=True)
+                f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s; "
+                f"{specimen.summary(row)}; about {left:.0f} s left", flush=True)
     except (NonConvergence, FarmError) as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         fields.close()
@@ -139,10 +144,33 @@ def run(specimen, args, title):
                   **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
     summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
+    work = np.array([r.get("dem_work", np.nan) for r in rows[1:]], dtype=float)
+    timing.update(dem_work_mean=float(timing["dem_steps"] / timing["dem_steps_needed"])
+                  if timing["dem_steps_needed"] else float("nan"),  # this run's DEM work per step, in evaluations
+                  dem_work_max=float(np.nanmax(work)) if np.isfinite(work).any() else float("nan"))
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic" and args.micro:
-        micro_output(solver, specimen, out, acc_dev, k)
+        micro_output(solver, specimen, out, acc_dev, k, micro_states)
     solver.close()
+    if comm.rank == 0 and args.micro and getattr(args, "render", True):
+        pictures(out, log)
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+def micro_states(out, k):
+    """Folder of the RVE states of step k kept for the micro output (work files, removed at the end)."""
+    return os.path.join(out, "work", "micro_states", f"step_{k:05d}")
+
+
+def pictures(out, log):
+    """Render the last step with ParaView (coupling.render) if it can run here; else say how."""
+    from . import render
+    t0 = time.perf_counter()
+    pngs, why = render.render(out)
+    if why:
+        log(f"  no pictures rendered ({why}); install paraview, xvfb and xauth, then: "
+            f"scripts/py -m coupling.render {out}")
+    else:
+        log(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} in {time.perf_counter() - t0:.1f} s")

@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ENV, PY, ROOT, paraview_fields, run_py
+from conftest import ENV, PY, ROOT, check_one_dataset_per_step, fields_as_read, run_py
 from yade_rve.files import read_csv
 
 
@@ -101,25 +101,37 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
         assert sorted(os.listdir(ck / "states")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
         assert (ck / "COMPLETE").exists() and (ck / "fem_rank0.npz").exists()
     assert "iteration 1: residual" in log and "load step 3/3" in log and "left" in log
+    # DEM work: the accepted evaluations of each step ran, per RVE, ceil(|dH_yy| / rate) + 1 DEM steps
+    # (one for YADE's lag), dH_yy = dh / h of the homogeneous element; every evaluation counts in the total
+    timing = json.load(open(out / "timing.json"))
+    h = 1 + r["axial_strain"]
+    needed = sum(4 * (np.ceil(abs(h[k] - h[k - 1]) / h[k - 1] / 1e-5 - 1e-9) + 1) for k in (1, 2, 3))
+    assert abs(timing["dem_steps_needed"] - needed) <= 12, (timing["dem_steps_needed"], needed)
+    assert np.all(r["dem_work"][1:] >= 1) and np.all(r["dem_work"][1:] <= 2 * r["iterations"][1:])
+    assert timing["dem_work_mean"] == pytest.approx(timing["dem_steps"] / timing["dem_steps_needed"])
+    assert "DEM work" in log
     cfg = json.load(open(out / "config.json"))
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
 
 
 @pytest.mark.slow
-def test_fields_xdmf_reads_back_as_cell_data(short_run):
-    import meshio
+def test_pictures_of_the_last_step_are_rendered(short_run):
+    """The run ends with ParaView renders (coupling.render, pvpython under xvfb-run): the deformed specimen
+    coloured by three cell fields and the force chains of the micro output's RVEs at the last step."""
+    import matplotlib.image
+    out, log = short_run
+    names = {f"fields_{f}.png" for f in ("deviatoric_strain", "void_ratio", "particle_rotation")}
+    names |= {f"force_chains_{role}_step3.png" for role in ("least_sheared", "most_sheared", "most_dilated")}
+    assert {p.name for p in (out / "render").glob("*.png")} == names and "rendered 6 pictures" in log
+    for name in names:
+        img = matplotlib.image.imread(out / "render" / name)[..., :3]
+        colours = len(np.unique((img.reshape(-1, 3) * 255).astype(int), axis=0))
+        assert img.shape[0] >= 700 and colours > 20, (name, img.shape, colours)  # a picture, not a blank frame
+
+
+def test_fields_xdmf_is_one_dataset_per_step(short_run):
     out, _ = short_run
-    # meshio sees the mesh and one temporal collection (dolfinx writes one per field)
-    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
-        points, cells = reader.read_points_cells()
-        assert len(points) == 4 and cells[0].type == "quad" and len(cells[0].data) == 1
-        t, point_data, cell_data = reader.read_data(reader.num_steps - 1)
-        assert point_data or cell_data
-    # ParaView sees every field, as cell data, at every step
-    cell, point, times = paraview_fields(out / "fields.xdmf")
-    assert {"stress", "p", "q", "void_ratio", "deviatoric_strain", "particle_rotation", "coordination",
-            "fabric_anisotropy"} <= set(cell)
-    assert point == ["displacement"] and times == [0.0, 1.0, 2.0, 3.0]
+    check_one_dataset_per_step(out / "fields.xdmf", "quad", 1, [0.0, 1.0, 2.0, 3.0])
 
 
 @pytest.mark.slow
@@ -199,6 +211,13 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
         runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
     a, b = runs
     assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 16  # each once
+    # fields.xdmf written from 2 ranks: the same mesh and fields as the serial file
+    (f1, _), (f2, _) = (fields_as_read(tmp_path / f"r{n}" / "fields.xdmf") for n in (1, 2))
+    assert np.array_equal(f1["points"], f2["points"]) and len(f1["steps"]) == len(f2["steps"]) == 3
+    for (t1, p1, c1), (t2, p2, c2) in zip(f1["steps"], f2["steps"]):
+        assert t1 == t2 and np.allclose(p1["displacement"], p2["displacement"], rtol=1e-8, atol=1e-15)
+        for name in c1:
+            assert np.allclose(c1[name][0], c2[name][0], rtol=1e-8, atol=1e-12), name
     for col in a:
         if col in ("wall_seconds",):
             continue
