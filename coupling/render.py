@@ -36,6 +36,16 @@ def last_step_micro_names(out):
     return [n for n in names if steps.get(n) == last]
 
 
+def pvpython_env():
+    """The environment for pvpython: without the MPI launcher's variables (pvpython initialises MPI
+    itself; inheriting an mpirun's would make it join, and abort or wait on, that job), Open MPI kept off
+    the network as in :mod:`coupling`."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_", "PMI_", "HYDRA_"))
+           or k.startswith("OMPI_ALLOW_RUN_AS_ROOT")}
+    env.update(OMPI_MCA_ess_singleton_isolated="1", OMPI_MCA_btl="self,vader")
+    return env
+
+
 def render(out, timeout=600):
     """Render the run in ``out``; return (the PNG paths, None) or ([], why not)."""
     cmd, why = command()
@@ -44,8 +54,12 @@ def render(out, timeout=600):
     if not os.path.exists(os.path.join(out, "fields.xdmf")):
         return [], f"{out}/fields.xdmf is missing"
     render_dir = os.path.join(out, "render")
-    p = subprocess.run(cmd + [os.path.join(HERE, "paraview_scenes.py"), out, render_dir, *last_step_micro_names(out)],
-                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout)
+    for attempt in range(2):  # xvfb-run -a can lose the race for a display number to a concurrent run: retry once
+        p = subprocess.run(cmd + [os.path.join(HERE, "paraview_scenes.py"), out, render_dir,
+                                  *last_step_micro_names(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True, timeout=timeout, env=pvpython_env(), stdin=subprocess.DEVNULL)
+        if p.returncode == 0 and "RENDERED" in p.stdout:
+            break
     if p.returncode != 0 or "RENDERED" not in p.stdout:
         return [], f"pvpython failed ({p.returncode}): {p.stdout[-1500:]}"
     return sorted(glob.glob(os.path.join(render_dir, "*.png"))), None

@@ -207,7 +207,7 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
     runs = []
     for n in (1, 2):
         demo("biaxial.py", tmp_path / f"r{n}", "--mesh", "2", "2", "--particles", "60", "--steps", "2",
-             "--no-reference", "--checkpoint-every", "0", mpi=n)
+             "--no-reference", "--checkpoint-every", "2", mpi=n)
         runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
     a, b = runs
     assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 16  # each once
