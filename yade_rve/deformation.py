@@ -78,6 +78,19 @@ def _steps(n):
     _stepping[0] += time.perf_counter() - t0
 
 
+def settle_cell_rate():
+    """Consume a cell velocity gradient left pending in a loaded scene, so that its next DEM step runs at zero
+    rate as :func:`_deform` assumes.  A scene saved right after its cell was servoed (e.g. by a
+    PeriTriaxController removed in the same step, as the original authors' ``prepareRVE.py`` does) still
+    applies the old rate at its first step: one DEM step at zero requested rate consumes it (for that
+    packing a strain of 1.6e-7).  Returns the largest pending rate component (1/s; 0: nothing done)."""
+    pending = max(abs(O.cell.velGrad[i, j]) for i in range(3) for j in range(3))
+    if pending > 0:
+        O.cell.velGrad = Matrix3.Zero
+        _steps(1)
+    return pending
+
+
 def relax(tol, max_steps):
     """Step the scene at its current cell rate until YADE's unbalanced force ratio is below ``tol`` (checked
     every 100 steps, at most ``max_steps``); return the DEM steps run."""

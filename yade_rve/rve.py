@@ -7,13 +7,14 @@ converged configuration; :mod:`yade_rve.deformation`) and returns stress and
 tangent; ``commit()`` makes that trial state the converged one and returns its
 micro state; ``revert()`` discards it.  Sign convention: tension positive; units SI.
 """
+import sys
 import time
 
 import numpy as np
 
 from .yade_env import O, utils
 from . import homogenise
-from .deformation import _add_spin, _deform, _stepping, check_increment, dem_steps_for, relax
+from .deformation import _add_spin, _deform, _stepping, check_increment, dem_steps_for, relax, settle_cell_rate
 from .exchange import STEP_INFO_KEYS
 from .files import atomic_path
 from .scenes import is_scene_string
@@ -54,8 +55,14 @@ class RVE:
         if is_scene_string(state):
             if own_scene:
                 self._load_string(state)
+                if settle_cell_rate() and self._snapshots:
+                    state = O.sceneToString()
         else:
             O.load(str(state))
+            pending = settle_cell_rate()
+            if pending:
+                print(f"RVE {state}: its cell had a pending velocity gradient ({pending:.3g} /s), consumed by "
+                      "one DEM step", file=sys.stderr, flush=True)
             state = O.sceneToString() if self._snapshots else None
         # without snapshots the scene itself is the converged state (see ``snapshots``)
         self._converged = state if self._snapshots else None
