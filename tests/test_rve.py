@@ -53,6 +53,12 @@ def test_rotation_is_objective(checks):
     assert checks[0]["rotation_error"] < 1e-6
 
 
+def test_a_pending_cell_rate_is_consumed_on_loading(checks):
+    """Without the settling step the first DEM step would apply the pending 1e-2 /s rate (3e-7 strain), and
+    the increment check would stop the run."""
+    assert checks[0]["pending_rate_increment_error"] < 1e-12
+
+
 def test_increment_applied_wrongly_fails_loudly(checks):
     msg = checks[0]["increment_error_raised"]
     assert "YADE applied the cell deformation increment with an error" in msg and "velGrad" in msg

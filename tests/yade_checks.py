@@ -119,6 +119,17 @@ def main(work):
     trial.commit()
     r["trial_tangent_keeps_trial"] = bool(np.array_equal(st, sd) and np.array_equal(current_stress(trial), sd))
 
+    # a scene saved with a cell rate still pending (as the original authors' prepareRVE.py leaves it): the RVE
+    # consumes it on loading, so that an increment is then applied exactly
+    from yade_rve.yade_env import Matrix3
+    O.load(a)
+    O.cell.velGrad = Matrix3(1e-2, 0, 0, 0, -1e-2, 0, 0, 0, 0)
+    O.step()
+    O.cell.velGrad = Matrix3.Zero  # only the next rate: the current one stays pending
+    pending = os.path.join(work, "pending.xml.bz2")
+    O.save(pending)
+    r["pending_rate_increment_error"] = RVE(pending).apply(dH)[2]["increment_error"]
+
     rve = RVE(a)
     s1, _, _ = rve.apply(dH)
     # commit/revert: a committed trial is the next start; revert leaves the converged state
