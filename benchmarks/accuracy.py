@@ -7,7 +7,6 @@ RVE whose lateral-stress servos differ only in gain (the reproducibility of the 
 
 Usage: scripts/py benchmarks/accuracy.py      Writes benchmarks/results/accuracy.csv and accuracy.png.
 """
-import csv
 import json
 import os
 import shutil
@@ -45,11 +44,8 @@ def main():
             rows.append(dict(up_to_axial_strain=strain, qp_rms_multiscale_vs_dem=rms, ev_max_multiscale_vs_dem=dev,
                              qp_rms_dem_vs_dem=rms_r, ev_max_dem_vs_dem=dev_r))
             print(", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()))
-        os.makedirs(RESULTS, exist_ok=True)
-        with open(os.path.join(RESULTS, "accuracy.csv"), "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        from yade_rve.files import write_csv
+        write_csv(os.path.join(RESULTS, "accuracy.csv"), rows)
         shutil.copyfile(os.path.join(out, "response.png"), os.path.join(RESULTS, "accuracy.png"))
 
 

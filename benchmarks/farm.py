@@ -111,10 +111,8 @@ def main():
         done = {r["case"] for r in rows}
         old = [dict(r) for r in csv.DictReader(open(path)) if r["case"] not in done and set(r) == set(rows[0])]
         rows = [{k: (float(v) if k != "case" else v) for k, v in r.items()} for r in old] + rows
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    from yade_rve.files import write_csv
+    write_csv(path, rows)
     plot(rows, os.path.join(RESULTS, "farm.png"))
     print("wrote", os.path.join(RESULTS, "farm.csv"))
 

@@ -41,14 +41,9 @@ def yade_reference(rve, out, *opts):
 
 def write_rows(name, rows):
     """Write ``rows`` (list of dicts) to benchmarks/results/<name> atomically; return the path."""
-    os.makedirs(RESULTS, exist_ok=True)
+    from yade_rve.files import write_csv
     path = os.path.join(RESULTS, name)
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path + ".tmp", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(path + ".tmp", path)
+    write_csv(path, rows)
     print("wrote", path)
     return path
 
