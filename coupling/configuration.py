@@ -124,3 +124,34 @@ class Configuration:
         d = self._move.x.array.reshape(-1, dim)
         ok = self._node_dofs >= 0
         self.msh.geometry.x[ok, :dim] += d[self._node_dofs[ok], :dim]
+
+
+class Measures:
+    """The current state's measures of a problem that has ``configuration`` (a Configuration),
+    ``boundaries`` and ``forms`` (``internal`` and ``residual`` compiled forms): what specimens ask for."""
+
+    def boundary_force(self, where, component):
+        """Resultant internal force (N/m) in ``component`` over the nodes of boundary ``where``: on a
+        Dirichlet boundary the reaction, on a loaded one the load at convergence."""
+        return self.configuration.boundary_force(self.forms.internal, where, component)
+
+    def virtual_work(self, v):
+        """The residual (internal minus external virtual work, J/m) for the field ``v`` of V: on Dirichlet
+        boundaries, the work of the reactions on v."""
+        return self.configuration.virtual_work(self.forms.residual, v)
+
+    def boundary_mean(self, where, component):
+        """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
+        return self.configuration.boundary_mean(where, component)
+
+    def area(self):
+        """Current area of the domain (m^2)."""
+        return self.configuration.area()
+
+    def boundary_length(self, where):
+        """Current length (m) of boundary ``where``."""
+        return self.configuration.boundary_length(where)
+
+    def boundary_measure(self, names):
+        """(ds, {name: subdomain id}): a facet measure over the named (non-overlapping) boundaries."""
+        return self.boundaries.measure(names)

@@ -16,7 +16,7 @@ from mpi4py import MPI
 
 from . import voigt
 from .conditions import Boundaries, DirichletIncrements
-from .configuration import Configuration
+from .configuration import Configuration, Measures
 from .forms import LinearizedProblem, mechanics_forms
 from .newton import NewtonLoop, NewtonOptions
 from .quadrature import QuadratureMap
@@ -24,7 +24,7 @@ from .quadrature import QuadratureMap
 MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
 
 
-class MultiscaleSolver:
+class MultiscaleSolver(Measures):
     """Quadrature-space multiscale problem on ``msh`` with boundaries ``boundaries`` {name: marker(x)}.
 
     ``farm_factory(gps)`` makes the farm that evaluates the owned Gauss points (see :mod:`coupling.farms`);
@@ -66,49 +66,14 @@ class MultiscaleSolver:
         self.micro = None
         self.diverged = ""
 
-    # -- measures of the current state (see coupling.configuration) ----------
-    def boundary_force(self, where, component):
-        """Resultant internal force (N/m) in ``component`` over the nodes of boundary ``where``: on a
-        Dirichlet boundary the reaction, on a loaded one the load at convergence."""
-        return self.configuration.boundary_force(self.forms.internal, where, component)
-
-    def virtual_work(self, v):
-        """The residual (internal minus external virtual work, J/m) for the field ``v`` of V: on Dirichlet
-        boundaries, the work of the reactions on v."""
-        return self.configuration.virtual_work(self.forms.residual, v)
-
-    def boundary_mean(self, where, component):
-        """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
-        return self.configuration.boundary_mean(where, component)
-
-    def area(self):
-        """Current area of the domain (m^2)."""
-        return self.configuration.area()
-
-    def boundary_length(self, where):
-        """Current length (m) of boundary ``where``."""
-        return self.configuration.boundary_length(where)
-
-    def boundary_measure(self, names):
-        """(ds, {name: subdomain id}): a facet measure over the named (non-overlapping) boundaries."""
-        return self.boundaries.measure(names)
-
     # -- material ------------------------------------------------------------
     def set_material(self, stress, tangent, dH=None):
         """Store the RVEs' stress and tangent for the residual and the Jacobian; ``dH``, the increment the
         stress was reached by (None: zero), makes the residual's first Piola stress.
 
-        Where a Gauss point's tangent has lost its stiffness (liquefaction, contact loss: the smallest
-        eigenvalue of its symmetric part below ``tangent_floor`` x the initial mean modulus), the
-        Jacobian gets the shortfall added on the diagonal, so that it stays invertible; healthy
-        tangents are used as they are.  The residual, hence the converged solution, is unchanged.
-        """
-        floor = self.options.tangent_floor * self.modulus
-        if floor > 0 and len(tangent):
-            lowest = np.linalg.eigvalsh(0.5 * (tangent + np.swapaxes(tangent, 1, 2)))[:, 0]
-            lift = np.maximum(floor - lowest, 0.0)
-            if np.any(lift > 0):
-                tangent = tangent + lift[:, None, None] * np.eye(self.q.size)
+        Tangents that lost their stiffness are floored at ``tangent_floor`` x the initial mean modulus
+        (:func:`coupling.voigt.floored_tangent`): the Jacobian stays invertible, the residual unchanged."""
+        tangent = voigt.floored_tangent(tangent, self.options.tangent_floor * self.modulus)
         self.q.set(stress, tangent, dH)
 
     def set_dirichlet(self, fraction):

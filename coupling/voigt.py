@@ -63,3 +63,15 @@ def mean_normal_stiffness(tangent):
     dim = {3: 2, 6: 3}[np.shape(tangent)[-1]]
     idx = list(range(dim))
     return float(np.mean(tangent[:, idx, idx])) if len(tangent) else 0.0
+
+
+def floored_tangent(tangent, floor):
+    """The (n, size, size) tangents with the shortfall of the smallest eigenvalue of their symmetric part below
+    ``floor`` (Pa) added on the diagonal: where a Gauss point lost its stiffness (liquefaction, contact loss)
+    the Jacobian stays invertible; healthy tangents are returned as they are."""
+    if floor > 0 and len(tangent):
+        lowest = np.linalg.eigvalsh(0.5 * (tangent + np.swapaxes(tangent, 1, 2)))[:, 0]
+        lift = np.maximum(floor - lowest, 0.0)
+        if np.any(lift > 0):
+            tangent = tangent + lift[:, None, None] * np.eye(tangent.shape[-1])
+    return tangent
