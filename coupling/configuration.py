@@ -118,12 +118,9 @@ class Configuration:
 
     def move(self, du):
         """Move the mesh by the increment ``du`` (a function of V)."""
-        self._move.interpolate(du)
-        self._move.x.scatter_forward()
-        dim = self.msh.topology.dim
-        d = self._move.x.array.reshape(-1, dim)
+        d = self.nodal_values(du)
         ok = self._node_dofs >= 0
-        self.msh.geometry.x[ok, :dim] += d[self._node_dofs[ok], :dim]
+        self.msh.geometry.x[ok, : d.shape[1]] += d[ok]
 
 
 class Measures:

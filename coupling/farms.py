@@ -9,7 +9,8 @@ engineering shear of :mod:`coupling.voigt`, size 3 in 2D):
 * ``evaluate(dH) -> stress, tangent, info {key: (n,)}`` with dH (n, dim, dim)
   the load step's displacement-gradient increment from the converged state;
 * ``commit() -> micro {key: (n,)}``, ``revert()``;
-* ``save_states(folder)``: converged states as ``folder/rve_<cell>_<point>.xml.bz2``;
+* ``save_states(folder, keys=None, suffix=".xml.bz2")``: converged states (of ``keys``, default all) as
+  ``folder/rve_<cell>_<point><suffix>`` (".bin": YADE's fast binary, where the farm can write it);
 * ``close()``.
 
 Backends (:func:`make_farm`): ``persistent`` (long-lived YADE workers, :mod:`coupling.persistent_farm`;

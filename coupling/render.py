@@ -59,10 +59,8 @@ def render(out, timeout=600):
                                   *last_step_micro_names(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True, timeout=timeout, env=pvpython_env(), stdin=subprocess.DEVNULL)
         if p.returncode == 0 and "RENDERED" in p.stdout:
-            break
-    if p.returncode != 0 or "RENDERED" not in p.stdout:
-        return [], f"pvpython failed ({p.returncode}): {p.stdout[-1500:]}"
-    return sorted(glob.glob(os.path.join(render_dir, "*.png"))), None
+            return sorted(glob.glob(os.path.join(render_dir, "*.png"))), None
+    return [], f"pvpython failed ({p.returncode}): {p.stdout[-1500:]}"
 
 
 def main(argv=None):
