@@ -58,14 +58,56 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
 
 
 def bad_option(name, msg):
-    """Exit 2 with ``error: NAME: MSG`` (printed once), before any computation."""
+    """Exit 2 with ``error: NAME: MSG`` (printed once), before any computation (call it on every rank)."""
     if MPI.COMM_WORLD.rank == 0:
         print(f"error: {name}: {msg}", file=sys.stderr)
     sys.exit(2)
 
 
 def validate(args):
-    """Check every option before any computation; exit 2 with a message naming the bad one."""
+    """Check every option before any computation; exit 2 with a message naming the bad one.
+
+    Decided on rank 0 and broadcast: the checks read the file system (``--out``, ``--rve``, ``--resume``),
+    and a rank checking ``--out`` after rank 0 has started to fill it would stop alone (and hang the job
+    in PETSc's collective clean-up at exit).  Every rank gets rank 0's verdict and completed options.
+    """
+    comm = MPI.COMM_WORLD
+    verdict = None
+    if comm.rank == 0:
+        try:
+            _check(args)
+            verdict = (0, vars(args))
+        except SystemExit as stop:
+            verdict = (stop.code, None)
+    code, values = comm.bcast(verdict, root=0)
+    if code:
+        sys.exit(code)
+    vars(args).update(values)
+    abort_job_on_uncaught_exception()
+
+
+def abort_job_on_uncaught_exception():
+    """In a run of several MPI ranks, make an exception that escapes on one rank abort the whole job.
+
+    Without this the failing rank waits at exit in PETSc's collective garbage clean-up while the others
+    wait for it in the next collective: the job hangs instead of failing.
+    """
+    comm = MPI.COMM_WORLD
+    if comm.size == 1 or getattr(sys.excepthook, "aborts_job", False):
+        return
+    default = sys.excepthook
+
+    def hook(kind, value, tb):
+        default(kind, value, tb)
+        sys.stderr.flush()
+        sys.stdout.flush()
+        comm.Abort(1)
+    hook.aborts_job = True
+    sys.excepthook = hook
+
+
+def _check(args):
+    """The checks of :func:`validate`, on one rank; may complete ``args`` (absolute paths, resumed options)."""
     bad = bad_option
     if args.mesh[0] < 1 or args.mesh[1] < 1:
         bad("--mesh", f"needs at least one element in each direction, got {args.mesh}")

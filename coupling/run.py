@@ -134,10 +134,14 @@ def run(specimen, args, title):
     except (NonConvergence, FarmError) as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         fields.close()
+        code = 3 if isinstance(e, NonConvergence) else 4
         try:
             solver.close()
         finally:
-            sys.exit(3 if isinstance(e, NonConvergence) else 4)
+            if comm.size > 1 and code == 4:  # a farm fault is one rank's: the others wait in a collective
+                sys.stderr.flush()
+                comm.Abort(code)
+            sys.exit(code)
     fields.close()
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
                   checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps - first,

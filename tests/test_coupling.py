@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import ENV, PY, ROOT, check_one_dataset_per_step, fields_as_read, run_py
+from conftest import ENV, PY, ROOT, check_one_dataset_per_step, fields_as_read, run_py, shutil_which
 from yade_rve.files import read_csv
 
 
@@ -200,6 +200,22 @@ def test_existing_output_is_not_overwritten(tmp_path):
                        text=True, env=ENV, timeout=120)
     assert p.returncode == 2 and "--overwrite" in p.stderr
     assert (out / "response.csv").read_text() == "precious\n"
+
+
+def test_ranks_checking_options_late_still_start(tmp_path):
+    """Rank 0 fills --out while rank 1 still checks the options: both start (one verdict for all)."""
+    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY, str(ROOT / "tests" / "mpi_start_check.py"),
+                        "late", str(tmp_path / "o")], capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "rank 0 started" in p.stdout and "rank 1 started" in p.stdout
+
+
+def test_an_exception_on_one_rank_ends_the_job(tmp_path):
+    """An uncaught exception on rank 1 only aborts the 2-rank job (it used to hang at exit)."""
+    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY, str(ROOT / "tests" / "mpi_start_check.py"),
+                        "raise", str(tmp_path / "o")], capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode != 0 and "rank 1 fails alone" in p.stdout + p.stderr
+    assert "rank 0 started" not in p.stdout
 
 
 @pytest.mark.slow
