@@ -67,7 +67,7 @@ class BatchFarm:
         return results
 
     def converged(self):
-        results = self._results({k: np.zeros((2, 2)) for k in self.keys}, "state")
+        results = self._results({k: np.zeros((3, 3)) for k in self.keys}, "state")  # dH unused by "state"
         return (np.array([results[k]["stress"] for k in self.keys]),
                 np.array([results[k]["tangent"] for k in self.keys]))
 
@@ -95,11 +95,15 @@ class BatchFarm:
                     os.remove(p)
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
-            f.write("description state trial result dh00 dh01 dh10 dh11 rate relax mode\n")
-            for k in keys:
+            f.write("description state trial result " + " ".join(f"dh{i}{j}" for i in range(3) for j in range(3))
+                    + " rate relax mode\n")
+            for k in keys:  # dH padded to 3 x 3 with zeros (the job takes its RVE's dim x dim part)
+                padded = np.zeros((3, 3))
+                d = np.shape(dH[k])[0]
+                padded[:d, :d] = dH[k]
                 f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path("states", k)),
                                   repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
-                                 + [repr(float(x)) for x in np.ravel(dH[k])]
+                                 + [repr(float(x)) for x in padded.ravel()]
                                  + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")
         cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
                os.path.join(self.dirs["logs"], "job.@.log"), table,

@@ -76,16 +76,17 @@ def deviations(ms, ref):
     return float(rms), float(np.max(np.abs(ms["volumetric_strain"][keep] - ev_ref)))
 
 
-def against_reference(args, title):
-    """Run the pure-DEM reference (rank 0), write reference.csv and response.png, print deviations."""
+def against_reference(args, title, test="biaxial"):
+    """Run the pure-DEM reference ``test`` (biaxial, or triaxial for a 3D RVE) on rank 0, write reference.csv
+    and response.png, print deviations."""
     if MPI.COMM_WORLD.rank != 0:
         return None
     out = os.path.abspath(args.out)
     ms = read_csv(os.path.join(out, "response.csv"))
     strain = abs(ms["axial_strain"][-1])
-    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed)
+    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed, dim=3 if test == "triaxial" else 2)
     ref_dir = os.path.join(out, "work", "reference")
-    yade_rve("reference", "--rve", rve, "--test", "biaxial", "--pressure", args.pressure, "--axial-strain",
+    yade_rve("reference", "--rve", rve, "--test", test, "--pressure", args.pressure, "--axial-strain",
              strain, "--strain-per-step", args.dem_strain_rate, "--out", ref_dir,
              log=os.path.join(out, "logs", "reference.log"))
     shutil.copyfile(os.path.join(ref_dir, "response.csv"), os.path.join(out, "reference.csv"))
@@ -93,11 +94,12 @@ def against_reference(args, title):
     rms, dev_ev = deviations(ms, ref)
     print(f"{title} vs pure DEM to axial strain {strain:.4f}: q/p RMS deviation {100 * rms:.2f} %, "
           f"largest volumetric-strain difference {100 * dev_ev:.3f} % (absolute)")
-    plot(ms, ref, os.path.join(out, "response.png"), title)
+    plot(ms, ref, os.path.join(out, "response.png"), title,
+         "q / p = sqrt(3 J2) / (-tr(sigma) / 3)" if test == "triaxial" else None)
     return rms, dev_ev
 
 
-def plot(ms, ref, path, title):
+def plot(ms, ref, path, title, ratio_label=None):
     """Stress ratio and volumetric strain against axial strain (compression positive), like Fig. 4."""
     import matplotlib
     matplotlib.use("Agg")
@@ -106,7 +108,7 @@ def plot(ms, ref, path, title):
     for data, style, label in ((ms, "o-", "multiscale FEM x DEM"), (ref, "-", "pure DEM (one RVE)")):
         ax[0].plot(-100 * data["axial_strain"], data["q"] / data["p"], style, ms=3, label=label)
         ax[1].plot(-100 * data["axial_strain"], 100 * data["volumetric_strain"], style, ms=3, label=label)
-    ax[0].set_ylabel("q / p = (s1 - s3) / ((s1 + s3) / 2)")
+    ax[0].set_ylabel(ratio_label or "q / p = (s1 - s3) / ((s1 + s3) / 2)")
     ax[1].set_ylabel("volumetric strain (%), dilation positive")
     for a in ax:
         a.set_xlabel("axial strain (%), compression positive")

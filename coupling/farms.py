@@ -68,8 +68,9 @@ def finite(stress, tangent):
 
 
 def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5",
-              trials="fork"):
-    """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps``.
+              trials="fork", dim=2):
+    """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps`` of a ``dim``-D problem
+    (the RVEs' own dimension; the elastic test double needs it told).
 
     ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend;
     ``trials`` (persistent backend) is how iterations restart from the converged states."""
@@ -84,5 +85,5 @@ def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, wor
         return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir)
     if backend == "elastic":
         from .elastic_farm import ElasticFarm
-        return ElasticFarm(gps)
+        return ElasticFarm(gps, stress0=np.zeros(3 if dim == 2 else 6))
     raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")

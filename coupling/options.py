@@ -10,12 +10,15 @@ from yade_rve.exchange import TRIALS
 from .farms import BACKENDS
 
 
-def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3):
-    """Options shared by the demos; defaults are each demo's quick run."""
+def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
+    """Options shared by the demos; defaults are each demo's quick run (``dim``: its dimension, 2 or 3;
+    ``mesh``: its element counts, one per direction)."""
+    ap.set_defaults(dim=dim)
     ap.add_argument("--out", default="out", help="output folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    ap.add_argument("--mesh", nargs=2, type=int, default=mesh, metavar=("NX", "NY"))
-    ap.add_argument("--particles", type=int, default=particles, help="discs per RVE")
+    ap.add_argument("--mesh", nargs="+", type=int, default=mesh, metavar="N",
+                    help="elements in each direction (NX NY in 2D, NX NY NZ in 3D)")
+    ap.add_argument("--particles", type=int, default=particles, help="particles per RVE (discs in 2D, spheres in 3D)")
     ap.add_argument("--seed", type=int, default=1, help="packing seed")
     ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
                                                 "preparing one from --particles/--pressure/--seed")
@@ -109,7 +112,11 @@ def abort_job_on_uncaught_exception():
 def _check(args):
     """The checks of :func:`validate`, on one rank; may complete ``args`` (absolute paths, resumed options)."""
     bad = bad_option
-    if args.mesh[0] < 1 or args.mesh[1] < 1:
+    if args.dim not in (2, 3):
+        bad("--dim", f"must be 2 or 3, got {args.dim}")
+    if len(args.mesh) != args.dim:
+        bad("--mesh", f"a {args.dim}D problem needs {args.dim} element counts, got {len(args.mesh)}: {args.mesh}")
+    if min(args.mesh) < 1:
         bad("--mesh", f"needs at least one element in each direction, got {args.mesh}")
     if args.particles < 10:
         bad("--particles", f"at least 10 discs per RVE, got {args.particles}")
@@ -131,8 +138,13 @@ def _check(args):
         problem = rve_file_problem(args.rve)
         if problem:
             bad("--rve", f"{args.rve}: {problem}")
-        if not os.path.exists(args.rve[: -len(".xml.bz2")] + ".json"):
+        summary = args.rve[: -len(".xml.bz2")] + ".json"
+        if not os.path.exists(summary):
             bad("--rve", f"{args.rve}: its summary {args.rve[:-8]}.json (written by yade_rve prepare) is missing")
+        rve_dim = json.load(open(summary)).get("dim", 2)
+        if rve_dim != args.dim:
+            bad("--rve", f"{args.rve} is a {rve_dim}D RVE ({'discs' if rve_dim == 2 else 'spheres'}); this problem "
+                         f"is {args.dim}D")
         args.rve = os.path.abspath(args.rve)
     if args.max_cuts < 0:
         bad("--max-cuts", f"must be at least 0, got {args.max_cuts}")

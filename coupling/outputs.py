@@ -15,6 +15,7 @@ from mpi4py import MPI
 
 from yade_rve.files import atomic_write_text, write_csv
 
+from . import voigt
 from .xdmf import FieldSeries
 
 
@@ -52,9 +53,8 @@ def cell_fields(solver, acc_dev, micro):
     """Cell averages of the Gauss-point quantities for fields.xdmf."""
     q = solver.q
     s = q.cell_mean(solver.stress_conv)
-    tensor = np.column_stack([s[:, 0], s[:, 2], s[:, 2], s[:, 1]])
-    p = -(s[:, 0] + s[:, 1]) / 2
-    qq = np.sqrt((s[:, 0] - s[:, 1]) ** 2 + 4 * s[:, 2] ** 2)
+    tensor = voigt.to_tensor(s, q.dim).reshape(len(s), -1)
+    p, qq = voigt.p_q(s, q.dim)
     out = {"stress": tensor, "p": p, "q": qq, "deviatoric_strain": q.cell_mean(acc_dev)}
     names = {"void_ratio": "void_ratio", "rotation": "particle_rotation", "coordination": "coordination",
              "anisotropy": "fabric_anisotropy"}

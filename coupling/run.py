@@ -37,8 +37,8 @@ def run(specimen, args, title):
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
-    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed, loose=getattr(args, "loose", False))
-                       if comm.rank == 0 else None)
+    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed, loose=getattr(args, "loose", False),
+                                    dim=specimen.dim) if comm.rank == 0 else None)
     rve = comm.bcast(rve, root=0)
     if comm.rank == 0 and not resume:
         config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
@@ -48,7 +48,7 @@ def run(specimen, args, title):
     def farm_factory(gps):
         states = checkpoint.state_files(resume[1], gps) if resume else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
-                         tangent=args.tangent, trials=args.trials)
+                         tangent=args.tangent, trials=args.trials, dim=specimen.dim)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration)

@@ -12,7 +12,7 @@ from yade_rve.files import fast_copy_path
 from .farms import ROOT, worker_env
 
 
-RECIPE = 2  # bump when the preparation recipe in yade_rve.packing changes
+RECIPE = 3  # bump when the preparation recipe in yade_rve.packing changes
 
 
 def cache_dir():
@@ -35,14 +35,15 @@ def yade_rve(*args, log=None):
     return proc.stdout
 
 
-def prepared_rve(particles, pressure, seed=1, loose=False):
+def prepared_rve(particles, pressure, seed=1, loose=False, dim=2):
     """Path of a prepared RVE with these parameters, preparing it once into the cache.
 
     Preparing also writes the file's fast-loading copy (``.scene``, see ``yade_rve.scenes.scene_string``);
-    a cache entry without one is prepared again (a seed always gives the same file)."""
-    kind = "loose" if loose else "dense"
+    a cache entry without one is prepared again (a seed always gives the same file).  ``dim`` 2: discs,
+    3: spheres."""
+    kind = ("loose" if loose else "dense") + ("_3d" if dim == 3 else "")
     path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
     if not (os.path.exists(path) and os.path.exists(fast_copy_path(path))):
-        yade_rve("prepare", "--particles", particles, "--pressure", pressure, "--seed", seed,
+        yade_rve("prepare", "--dim", dim, "--particles", particles, "--pressure", pressure, "--seed", seed,
                  *(["--loose"] if loose else []), "--out", path)
     return path

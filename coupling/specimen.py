@@ -25,7 +25,8 @@ def rectangle_edges(width, height):
 
 
 class Specimen:
-    """Defaults of the specimen interface: a fixed number of equal load steps, Q1 elements."""
+    """Defaults of the specimen interface: 2D, a fixed number of equal load steps, Q1 elements."""
+    dim = 2  # of the mesh and of the RVEs (2: discs, plane strain; 3: spheres)
     element = ("CG", 1)
     qdegree = 2
     fixed_steps = True  # the run has --steps load steps (else: until finished() says so)

@@ -8,12 +8,17 @@ stress increments: dstress = D @ dstrain.  The RVEs (``yade_rve.exchange``) use 
 import numpy as np
 import ufl
 
-PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))}
+from yade_rve.exchange import VOIGT_PAIRS as PAIRS  # the order the RVEs answer in
 
 
 def size(dim):
     """Number of Voigt components in dimension ``dim`` (3 in 2D, 6 in 3D)."""
     return len(PAIRS[dim])
+
+
+def engineering(dim):
+    """Factors (size,) turning tensor components into Voigt strains: 1 for normal, 2 for shear components."""
+    return np.array([1.0 if i == j else 2.0 for i, j in PAIRS[dim]])
 
 
 def strain_voigt(w):
@@ -35,6 +40,17 @@ def from_tensor(t):
     """(n, size) Voigt components of (n, dim, dim) symmetric tensors."""
     dim = np.shape(t)[-1]
     return np.stack([t[:, i, j] for i, j in PAIRS[dim]], axis=1)
+
+
+def p_q(stress, dim):
+    """Mean pressure p (Pa, compression positive) and deviator q (Pa) of (n, size) Voigt stresses: in 2D the
+    in-plane p = (s1 + s3) / 2 and q = s1 - s3, in 3D p = -tr / 3 and q = sqrt(3 J2)."""
+    s = np.asarray(stress, dtype=float).reshape(-1, size(dim))
+    if dim == 2:
+        return -(s[:, 0] + s[:, 1]) / 2, np.sqrt((s[:, 0] - s[:, 1]) ** 2 + 4 * s[:, 2] ** 2)
+    p = -(s[:, 0] + s[:, 1] + s[:, 2]) / 3
+    dev = s[:, :3] + p[:, None]
+    return p, np.sqrt(3 * (0.5 * np.sum(dev ** 2, axis=1) + np.sum(s[:, 3:] ** 2, axis=1)))
 
 
 def first_piola(stress, dH):

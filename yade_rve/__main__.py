@@ -9,6 +9,9 @@ import os
 import sys
 
 
+DEFAULT_PARTICLES = {2: 400, 3: 1000}  # per RVE; 3D: see benchmarks/README.md (RVE size in 3D)
+
+
 def _positive(kind):
     def conv(text):
         try:
@@ -31,17 +34,21 @@ def _particles(text):
 def parser():
     ap = argparse.ArgumentParser(prog="python -m yade_rve", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    pr = sub.add_parser("prepare", help="build a 2D periodic disc packing (xml.bz2 + json)")
-    pr.add_argument("--particles", type=_particles, default=400)
+    pr = sub.add_parser("prepare", help="build a periodic packing, 2D discs or 3D spheres (xml.bz2 + json)")
+    pr.add_argument("--dim", type=int, choices=[2, 3], default=2, help="2: discs (plane strain), 3: spheres")
+    pr.add_argument("--particles", type=_particles, default=None,
+                    help="discs or spheres (default 400 in 2D, %d in 3D)" % DEFAULT_PARTICLES[3])
     pr.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, compression")
     pr.add_argument("--seed", type=int, default=1)
     pr.add_argument("--loose", action="store_true", help="compact with friction (loose packing)")
     pr.add_argument("--out", required=True, help="PATH.xml.bz2")
     rf = sub.add_parser("reference", help="pure-DEM test on one RVE")
     rf.add_argument("--rve", required=True, help="prepared RVE .xml.bz2")
-    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear"])
+    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial"],
+                    help="triaxial: a 3D RVE (ezz controlled, sxx = syy = -pressure); the others: 2D")
     rf.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, confining")
-    rf.add_argument("--axial-strain", type=_positive(float), default=0.05, help="biaxial: |eyy| to reach")
+    rf.add_argument("--axial-strain", type=_positive(float), default=0.05,
+                    help="biaxial: |eyy| to reach; triaxial: |ezz|")
     rf.add_argument("--shear-strain", type=_positive(float), default=0.05, help="simple shear: gamma")
     rf.add_argument("--amplitude", type=_positive(float), default=3e4,
                     help="cyclic: shear stress amplitude (Pa), or shear strain with --constant-volume")
@@ -117,9 +124,10 @@ def main(argv=None):
         if not os.path.isdir(d) or not os.access(d, os.W_OK):
             sys.exit(f"error: --out {args.out}: folder {d} is missing or not writable")
         from . import packing
-        s = packing.prepare(args.out, args.particles, args.pressure, args.seed, args.loose)
-        print(json.dumps({k: s[k] for k in ("particles", "void_ratio", "coordination", "stress_xx",
-                                             "stress_yy", "stress_xy")}))
+        n = args.particles or DEFAULT_PARTICLES[args.dim]
+        s = packing.prepare(args.out, n, args.pressure, args.seed, args.loose, dim=args.dim)
+        print(json.dumps({k: v for k, v in s.items() if k in ("dim", "particles", "void_ratio", "coordination")
+                          or k.startswith("stress_")}))
         return 0
     if args.cmd == "references":
         return run_references(args)
@@ -132,7 +140,9 @@ def main(argv=None):
     if not os.access(args.out, os.W_OK):
         sys.exit(f"error: --out {args.out}: not writable")
     from . import reference
-    if args.test == "biaxial":
+    if args.test == "triaxial":
+        rows = reference.run_triaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
+    elif args.test == "biaxial":
         rows = reference.run_biaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
     elif args.test == "simple-shear":
         rows = reference.run_simple_shear(args.rve, args.pressure, args.shear_strain, args.strain_per_step)

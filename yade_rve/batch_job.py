@@ -3,7 +3,7 @@
 Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
 ``state`` (converged .xml.bz2), ``trial`` (where to save the trial state),
 ``result`` (.npz with stress, tangent, info and micro state), the increment
-``dh00 dh01 dh10 dh11`` (d(du)/dx, see :mod:`yade_rve.exchange`), ``rate``
+``dh00 ... dh22`` (d(du)/dx padded to 3 x 3 with zeros, see :mod:`yade_rve.exchange`), ``rate``
 (strain per DEM step), ``relax`` (unbalanced-force tolerance or None) and ``mode``:
 ``evaluate``, or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
 step, no trial file; info zero).
@@ -17,7 +17,7 @@ sys.path.insert(0, os.environ.get("YADE_RVE_ROOT") or os.path.dirname(os.path.di
 import numpy as np  # noqa: E402
 from yade import utils  # noqa: E402
 
-utils.readParamsFromTable(state="", trial="", result="", dh00=0.0, dh01=0.0, dh10=0.0, dh11=0.0,
+utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
                           rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
 from yade.params import table  # noqa: E402
 
@@ -30,9 +30,10 @@ rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax)
 if table.mode == "state":
     stress, tangent = rve.converged_response()
     info = dict.fromkeys(STEP_INFO_KEYS, 0.0)
-    micro = homogenise.micro_state()
+    micro = homogenise.micro_state(dim=rve.dim)
 else:
-    stress, tangent, info = rve.apply(np.array([[table.dh00, table.dh01], [table.dh10, table.dh11]]))
+    dH = np.array([[getattr(table, f"dh{i}{j}") for j in range(3)] for i in range(3)])
+    stress, tangent, info = rve.apply(dH[: rve.dim, : rve.dim])
     micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
     rve.save(table.trial)
 with atomic_path(table.result) as tmp:

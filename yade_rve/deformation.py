@@ -105,30 +105,38 @@ def relax(tol, max_steps):
 
 
 def _add_spin(states, w):
-    """Add the angular velocity w (rad/s, about z) to every disc (``states``: their State objects)."""
-    if w != 0.0:
-        dw = Vector3(0, 0, w)
+    """Add the angular velocity w (rad/s, a 3-vector; in 2D only its z component is non-zero) to every
+    particle (``states``: their State objects)."""
+    if np.any(w):
+        dw = Vector3(*map(float, w))
         for st in states:
             st.angVel = st.angVel + dw
 
 
+def spin_of(lgrad):
+    """The spin (rad/s, 3-vector) of a 3x3 velocity gradient: the axial vector of its skew part."""
+    return 0.5 * np.array([lgrad[2, 1] - lgrad[1, 2], lgrad[0, 2] - lgrad[2, 0], lgrad[1, 0] - lgrad[0, 1]])
+
+
 def _deform(dH, ns, states):
-    """Deform the current scene by the gradient increment dH (2x2) in ns DEM steps.
+    """Deform the current scene by the gradient increment dH (dim x dim, 2 or 3) in ns DEM steps.
 
     (I + dt L)^ns == I + dH exactly; the cell integrates trsf <- (I + dt L) trsf.
-    ``states``: the State of every disc of the scene (see RVE._body_states).  Returns
-    (error of the applied increment, spin): the discs keep the cell's spin (rad/s)
+    ``states``: the State of every particle of the scene (see RVE._body_states).  Returns
+    (error of the applied increment, spin): the particles keep the cell's spin (rad/s, 3-vector)
     in their angular velocities until it is taken off with ``_add_spin(states, -spin)``,
     which must happen before any further DEM step (most trials are discarded first).
     """
     f0 = Matrix3(O.cell.trsf)  # minieigen: numpy conversions of the cell's matrices cost 0.06 ms each
+    dH = np.asarray(dH, dtype=float)
+    dim = dH.shape[0]
     inc = np.eye(3)
-    inc[:2, :2] += dH
+    inc[:dim, :dim] += dH
     lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
-    spin = 0.5 * (lgrad[1, 0] - lgrad[0, 1])  # rad/s about z
+    spin = spin_of(lgrad)
     O.cell.velGrad = _m3(lgrad)
     _steps(1)                # this step still runs at the old (zero) rate: YADE's one-step lag
-    _add_spin(states, spin)  # discs turn with the cell's rigid rotation: objectivity
+    _add_spin(states, spin)  # particles turn with the cell's rigid rotation: objectivity
     _steps(ns - 1)
     O.cell.velGrad = Matrix3.Zero
     _steps(1)                # ... the ns-th step of lgrad; the next step runs at zero rate

@@ -4,10 +4,12 @@ Numpy only: imported by both sides, imports neither YADE nor dolfinx.
 
 Per Gauss point, identified by ``gp = (original cell index, quadrature point index)``:
 
-* in:  ``dH``, the 2x2 displacement-gradient increment d(du)/dx of the whole
-  load step, measured from the last converged state (full, non-symmetric);
-* out of ``evaluate``: ``stress`` = [sxx, syy, sxy] (Pa, Cauchy, tension positive),
-  ``tangent`` = 3x3 symmetric D with dstress = D @ [dexx, deyy, 2 dexy] (Pa),
+* in:  ``dH``, the dim x dim displacement-gradient increment d(du)/dx of the whole
+  load step, measured from the last converged state (full, non-symmetric; dim 2 for a disc
+  packing, 3 for spheres: the RVE's own dimension, see ``yade_rve.homogenise.dimension``);
+* out of ``evaluate``: ``stress`` in the Voigt order :data:`VOIGT_PAIRS` ([sxx, syy, sxy] in 2D,
+  [sxx, syy, szz, syz, sxz, sxy] in 3D; Pa, Cauchy, tension positive), ``tangent`` = the symmetric
+  D (3x3 or 6x6, Pa) with dstress = D @ dstrain, strains with engineering shears (2 de_ij),
   ``info`` = STEP_INFO_KEYS: DEM steps; ``dem_seconds``, the RVE's whole computation of the
   evaluation (deformation set-up, DEM steps, homogenisation; restoring excluded);
   ``stepping_seconds``, the part spent inside YADE's ``O.step()``; ``restore_seconds``;
@@ -28,15 +30,18 @@ import struct
 TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
                   "increment_error")
-MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_xy", "anisotropy",
-              "rotation", "unbalanced")
+MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_zz", "fabric_yz", "fabric_xz",
+              "fabric_xy", "anisotropy", "rotation", "unbalanced")  # 2D: fabric_zz = fabric_yz = fabric_xz = 0
+# Voigt order of stresses, strains and tangents, by dimension: (i, j) of each component.  Strains carry
+# engineering shears (gamma_ij = 2 e_ij), so stress . strain is the work per volume.  3D is YADE's own order.
+VOIGT_PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))}
 
 
 REQUESTS = {  # name -> (fields, what the answer's result is)
     "load": (("rves", "strain_per_step", "relax_tol", "tangent"),
              "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation'"),
     "state": ((), "{gp: (stress, tangent)} of the converged states (no DEM step)"),
-    "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (2, 2) increment}"),
+    "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (dim, dim) increment}"),
     "commit": ((), "{gp: micro state}: the last trials become the converged states"),
     "revert": ((), "None: the trials are dropped"),
     "save": (("paths",), "None: converged states written to paths = {gp: .xml.bz2 path}"),

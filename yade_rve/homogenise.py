@@ -1,8 +1,9 @@
-"""Homogenised quantities of the current 2D periodic YADE scene.
+"""Homogenised quantities of the current periodic YADE scene: a 2D disc packing or a 3D sphere packing.
 
-Conventions: SI units, tension positive (YADE's own), 2D Voigt order with
-engineering shear strain, strain = [exx, eyy, gamma_xy = 2 exy] and
-stress = [sxx, syy, sxy].  The volume is det(hSize) (the cell's 0.1 m
+Conventions: SI units, tension positive (YADE's own), the Voigt order of
+:data:`yade_rve.exchange.VOIGT_PAIRS` with engineering shear strains: in 2D
+strain = [exx, eyy, gamma_xy = 2 exy] and stress = [sxx, syy, sxy]; in 3D
+[xx, yy, zz, yz, xz, xy].  The volume is det(hSize) (in 2D the cell's 0.1 m
 thickness included), as in YADE.
 """
 import math
@@ -10,11 +11,22 @@ import math
 import numpy as np
 
 from .yade_env import O, utils
+from .exchange import VOIGT_PAIRS
 
-# YADE's Matrix6r tangent is ordered xx, yy, zz, yz, xz, xy and only its upper
-# triangle is filled; the 2D tangent for [exx, eyy, 2exy] -> [sxx, syy, sxy]
-# takes rows/columns 0, 1 and 5 of it and mirrors the upper triangle.
-VOIGT_2D = (0, 1, 5)
+DIM_TAG = "femxdem_dim"  # scene tag written by yade_rve.packing: "2" (discs) or "3" (spheres)
+# YADE's Matrix6r tangent is ordered xx, yy, zz, yz, xz, xy (engineering shears) and only its upper
+# triangle is filled; the 2D tangent for [exx, eyy, 2exy] -> [sxx, syy, sxy] takes its rows/columns
+# 0, 1 and 5, the 3D one all six (the project's 3D order is YADE's).
+YADE_ROWS = {2: (0, 1, 5), 3: (0, 1, 2, 3, 4, 5)}
+
+
+def dimension():
+    """2 for a disc packing, 3 for a sphere packing: the scene's tag, else (a packing made elsewhere, e.g. the
+    original authors' ``prepareRVE.py``) 2 when its first particle cannot move out of plane."""
+    try:
+        return int(O.tags[DIM_TAG])
+    except KeyError:
+        return 2 if len(O.bodies) and "z" in O.bodies[0].state.blockedDOFs else 3
 
 
 def stress_eq4():
@@ -37,18 +49,20 @@ def stress_eq4():
     return sig / abs(np.linalg.det(h))
 
 
-def stress_and_tangent():
-    """Stress [sxx, syy, sxy] (Pa, symmetrised) and the Eq. 5 tangent (3x3, Pa).
+def stress_and_tangent(dim=None):
+    """Stress (Voigt, Pa, symmetrised) and the Eq. 5 tangent (Voigt x Voigt, Pa) of the scene.
 
-    The tangent maps [dexx, deyy, dgamma_xy] to [dsxx, dsyy, dsxy]; it is
-    symmetric by construction (mirrored from YADE's upper triangle).
+    ``dim``: the scene's dimension (default :func:`dimension`).  The tangent maps strain increments
+    with engineering shears to stress increments; it is symmetric by construction (mirrored from
+    YADE's upper triangle).
     """
+    dim = dim or dimension()
     s, t = utils.getStressAndTangent(volume=0, symmetry=True)
     s = np.array(s)
-    t6 = np.array(t)
-    d = t6[np.ix_(VOIGT_2D, VOIGT_2D)]
+    rows = YADE_ROWS[dim]
+    d = np.array(t)[np.ix_(rows, rows)]
     d = np.triu(d) + np.triu(d, 1).T
-    return np.array([s[0, 0], s[1, 1], 0.5 * (s[0, 1] + s[1, 0])]), d
+    return np.array([0.5 * (s[i, j] + s[j, i]) for i, j in VOIGT_PAIRS[dim]]), d
 
 
 def contact_normals():
@@ -79,35 +93,52 @@ def sliding_share():
     return n_slide / max(n_real, 1)
 
 
-def micro_state(states=None):
+def void_ratio(dim=None):
+    """Void ratio of the periodic packing: in 2D of the discs' section (YADE's voidratio2D), in 3D
+    (V - Vs) / Vs with Vs the spheres' volume."""
+    if (dim or dimension()) == 2:
+        return float(utils.voidratio2D(zlen=O.cell.hSize[2, 2]))
+    n = utils.porosity()
+    return float(n / (1 - n))
+
+
+def micro_state(states=None, dim=None):
     """Micro-structural descriptors of the scene as a dict of floats (MICRO_KEYS; about 0.5 ms for 400 discs).
 
-    ``states``: the discs' State objects, if the caller has them (saves fetching them).
+    ``states``: the particles' State objects, if the caller has them (saves fetching them).
 
-    void_ratio (2D, periodic), coordination (mean contacts per disc),
-    fabric_xx/yy/xy (contact-normal fabric tensor), anisotropy (2 x the
-    difference of the fabric's principal values), rotation (mean in-plane
-    particle rotation since preparation, rad, counter-clockwise positive),
-    unbalanced (YADE's unbalanced force ratio).
+    void_ratio (:func:`void_ratio`), coordination (mean contacts per particle), fabric_ij (the
+    contact-normal fabric tensor; in 2D fabric_zz = fabric_yz = fabric_xz = 0), anisotropy (2 x the
+    difference of the fabric's largest and smallest principal values), rotation (mean particle rotation
+    since preparation, rad: in 2D the in-plane one, counter-clockwise positive; in 3D the mean rotation
+    angle, positive), unbalanced (YADE's unbalanced force ratio).
     """
+    dim = dim or dimension()
     n_real = O.interactions.countReal()
     fab = np.array(utils.fabricTensor(splitTensor=False)[0]) if n_real else np.zeros((3, 3))
-    eig = np.linalg.eigvalsh(fab[:2, :2])
-    rot = [st.rot()[2] for st in (states if states is not None else (b.state for b in O.bodies))]
+    if dim == 2:
+        fab[2, :] = fab[:, 2] = 0.0
+    eig = np.linalg.eigvalsh(fab[:dim, :dim])
+    states = states if states is not None else [b.state for b in O.bodies]
+    rot = [st.rot()[2] for st in states] if dim == 2 else [st.rot().norm() for st in states]
     return dict(
-        void_ratio=float(utils.voidratio2D(zlen=O.cell.hSize[2, 2])),
+        void_ratio=void_ratio(dim),
         coordination=2.0 * n_real / max(len(O.bodies), 1),
-        fabric_xx=float(fab[0, 0]), fabric_yy=float(fab[1, 1]), fabric_xy=float(fab[0, 1]),
-        anisotropy=float(2 * (eig[1] - eig[0])),
+        fabric_xx=float(fab[0, 0]), fabric_yy=float(fab[1, 1]), fabric_zz=float(fab[2, 2]),
+        fabric_yz=float(fab[1, 2]), fabric_xz=float(fab[0, 2]), fabric_xy=float(fab[0, 1]),
+        anisotropy=float(2 * (eig[-1] - eig[0])),
         rotation=float(np.mean(rot)) if rot else 0.0,
         unbalanced=float(utils.unbalancedForce()),
     )
 
 
 def summary():
-    """JSON-friendly description of the scene: particles, stress, micro state."""
-    s, _ = stress_and_tangent()
-    m = micro_state()
-    m.update(sliding=sliding_share(), particles=len(O.bodies), stress_xx=s[0], stress_yy=s[1], stress_xy=s[2],
-             fabric=[[m["fabric_xx"], m["fabric_xy"]], [m["fabric_xy"], m["fabric_yy"]]])
+    """JSON-friendly description of the scene: dimension, particles, stress (Voigt order), micro state."""
+    dim = dimension()
+    s, _ = stress_and_tangent(dim)
+    m = micro_state(dim=dim)
+    fabric = np.array([[m["fabric_xx"], m["fabric_xy"], m["fabric_xz"]], [m["fabric_xy"], m["fabric_yy"], m["fabric_yz"]],
+                       [m["fabric_xz"], m["fabric_yz"], m["fabric_zz"]]])[:dim, :dim]
+    m.update(dim=dim, sliding=sliding_share(), particles=len(O.bodies), fabric=fabric.tolist(),
+             **{f"stress_{'xyz'[i]}{'xyz'[j]}": float(v) for (i, j), v in zip(VOIGT_PAIRS[dim], s)})
     return m

@@ -1,7 +1,8 @@
-"""Preparation of a 2D periodic disc packing (the RVE's initial state).
+"""Preparation of a periodic packing (the RVE's initial state): 2D discs or 3D spheres.
 
 Recipe (Guo & Zhao's defaults): discs of radii 3 to 7 mm (mean 5 mm, relative
-fuzz 0.4) in a periodic cell 0.1 m thick, linear contact law with Coulomb
+fuzz 0.4) in a periodic cell 0.1 m thick (2D; in 3D spheres of the same radii in
+a periodic cube, the same contact law and parameters), linear contact law with Coulomb
 friction (kn = 2 E r1 r2 / (r1 + r2) with E = 6e8 Pa, ks/kn = 0.8), density
 2650 kg/m^3, local damping 0.1, isotropic compression to the target pressure
 (frictionless for a dense packing, frictional for a loose one), then the
@@ -39,15 +40,22 @@ def contact_engines():
     ]
 
 
-def _cell_size(n, r_mean, fuzz, fraction=0.5):
-    """Side (m) of a square cell holding n discs at the given area fraction."""
+def _cell_size(n, r_mean, fuzz, fraction=0.5, dim=2):
+    """Side (m) of a square (2D) or cubic (3D) cell holding n discs or spheres at the given area or volume
+    fraction (radii uniform between r_mean (1 -+ fuzz))."""
     r0, r1 = r_mean * (1 - fuzz), r_mean * (1 + fuzz)
+    if dim == 3:
+        mean_r3 = (r1 ** 4 - r0 ** 4) / (4 * (r1 - r0))
+        return (n * 4 / 3 * math.pi * mean_r3 / fraction) ** (1 / 3)
     mean_r2 = (r1 ** 3 - r0 ** 3) / (3 * (r1 - r0))
     return math.sqrt(n * math.pi * mean_r2 / fraction)
 
 
-def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
-    """Build and compact the packing in the current YADE scene; return its summary dict."""
+def build_packing(particles, pressure, seed, loose, max_steps=400000, dim=2, **over):
+    """Build and compact the packing (``dim`` 2: discs, 3: spheres) in the current YADE scene; return its
+    summary dict."""
+    if dim == 3:
+        return _build_spheres(particles, pressure, seed, loose, max_steps, **over)
     p = dict(DEFAULTS, particles=particles, pressure=pressure, seed=seed, loose=loose, **over)
     O.reset()
     O.periodic = True
@@ -75,17 +83,51 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
                                relStressTol=1e-3, maxUnbalanced=1e-3,
                                maxStrainRate=Vector3(0.5, 0.5, 0), doneHook="O.pause()",
                                label="compactor")
+    O.tags["femxdem_dim"] = "2"
+    return _compact(ctrl, p, size, dim=2, max_steps=max_steps)
+
+
+def _build_spheres(particles, pressure, seed, loose, max_steps, **over):
+    """The 3D packing of :func:`build_packing`: spheres in a periodic cube, compacted isotropically."""
+    p = dict(DEFAULTS, particles=particles, pressure=pressure, seed=seed, loose=loose, dim=3, **over)
+    O.reset()
+    O.periodic = True
+    size = _cell_size(particles, p["r_mean"], p["r_fuzz"], fraction=0.25, dim=3)
+    mat = FrictMat(young=p["young"], poisson=p["poisson"], density=p["density"],
+                   frictionAngle=p["friction"] if loose else 0.0)
+    O.materials.append(mat)
+    sp = pack.SpherePack()
+    n = sp.makeCloud(minCorner=Vector3(0, 0, 0), maxCorner=Vector3(size, size, size), rMean=p["r_mean"],
+                     rRelFuzz=p["r_fuzz"], num=particles, periodic=True, seed=seed)
+    if n != particles:
+        raise RuntimeError(f"makeCloud placed {n} of {particles} spheres")
+    O.cell.hSize = Matrix3(size, 0, 0, 0, size, 0, 0, 0, size)
+    for centre, radius in sp:
+        O.bodies.append(utils.sphere(centre, radius, material=mat, color=(0.6, 0.6, 0.6)))
+    O.dt = utils.PWaveTimeStep()
+    ctrl = PeriTriaxController(dynCell=True, goal=Vector3(-pressure, -pressure, -pressure), stressMask=7,
+                               relStressTol=1e-3, maxUnbalanced=1e-3,
+                               maxStrainRate=Vector3(0.5, 0.5, 0.5), doneHook="O.pause()",
+                               label="compactor")
+    O.tags["femxdem_dim"] = "3"
+    return _compact(ctrl, p, size, dim=3, max_steps=max_steps)
+
+
+def _compact(ctrl, p, size, dim, max_steps):
+    """Compact the scene with the controller ``ctrl`` to the isotropic pressure, servo it there with
+    friction off (dense) or on (loose), set the friction, zero the cell's history; return the summary."""
+    pressure, particles, seed, loose = p["pressure"], p["particles"], p["seed"], p["loose"]
     eng = contact_engines()
     O.engines = eng[:3] + [ctrl] + eng[3:]
     t0 = time.time()
     while O.iter < max_steps:
         O.run(2000, True)
-        if not O.running and ctrl_done(pressure):
+        if not O.running and ctrl_done(pressure, dim=dim):
             break
     else:
         raise RuntimeError(f"compaction to {pressure} Pa did not converge in {max_steps} steps")
     O.engines = contact_engines()
-    _servo_isotropic(pressure)  # still frictionless for a dense packing: no shear forces yet
+    _servo_isotropic(pressure, dim)  # still frictionless for a dense packing: no shear forces yet
     utils.setContactFriction(p["friction"])
     compact_steps = O.iter
     O.cell.trsf = Matrix3.Identity
@@ -98,22 +140,23 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, **over):
     O.step()  # lets the zeroed velocity gradient take effect (one-step lag)
     O.step()
     for key in ("isoTime", "id", "d.id", "id.d"):  # time stamps: a seed gives the same file
-        O.tags[key] = f"rve-{'loose' if loose else 'dense'}-n{particles}-s{seed}"
+        O.tags[key] = f"rve-{'loose' if loose else 'dense'}-n{particles}-s{seed}" + ("-3d" if dim == 3 else "")
     summary = homogenise.summary()
     summary.update(parameters=p, cell_size=size, dt=O.dt, compaction_steps=compact_steps,
                    compaction_seconds=time.time() - t0)
     return summary
 
 
-def _servo_isotropic(pressure, tol=2e-3, max_chunks=20000):
-    """Servo the cell (sxx, syy and sxy) to the isotropic stress -pressure at relative ``tol``."""
+def _servo_isotropic(pressure, dim=2, tol=2e-3, max_chunks=20000):
+    """Servo the cell (normal and shear stresses) to the isotropic stress -pressure at relative ``tol``."""
+    from .exchange import VOIGT_PAIRS
     from .reference import MixedControl
     ctl = MixedControl(strain_per_step=1e-4, chunk=20, gain=0.5)
-    targets = {(0, 0): -pressure, (1, 1): -pressure, (0, 1): 0.0}
+    targets = {pair: (-pressure if pair[0] == pair[1] else 0.0) for pair in VOIGT_PAIRS[dim]}
+    goal = np.array(list(targets.values()))
     for _ in range(max_chunks):
-        s, _ = homogenise.stress_and_tangent()
-        if (np.max(np.abs(s - np.array([-pressure, -pressure, 0.0]))) < tol * pressure
-                and utils.unbalancedForce() < 1e-2):
+        s, _ = homogenise.stress_and_tangent(dim)
+        if np.max(np.abs(s - goal)) < tol * pressure and utils.unbalancedForce() < 1e-2:
             break
         ctl.advance({}, targets)
     else:
@@ -121,19 +164,19 @@ def _servo_isotropic(pressure, tol=2e-3, max_chunks=20000):
     O.cell.velGrad = Matrix3.Zero
 
 
-def ctrl_done(pressure, tol=1e-3):
+def ctrl_done(pressure, tol=1e-3, dim=2):
     """True when the cell stress is isotropic at -pressure to relative tol."""
     s = utils.getStress()
-    return (abs(s[0, 0] + pressure) < 2 * tol * pressure and abs(s[1, 1] + pressure) < 2 * tol * pressure
+    return (all(abs(s[i, i] + pressure) < 2 * tol * pressure for i in range(dim))
             and utils.unbalancedForce() < 1e-2)
 
 
-def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False):
+def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False, dim=2):
     """Write the prepared RVE to ``out`` (.xml.bz2), its fast copy (.scene) and its summary (.json)."""
     if not str(out).endswith(".xml.bz2"):
         raise ValueError(f"--out {out}: the RVE file must end with .xml.bz2")
     from .scenes import write_fast_copy
-    summary = build_packing(particles, pressure, seed, loose)
+    summary = build_packing(particles, pressure, seed, loose, dim=dim)
     with atomic_path(out) as tmp:
         O.save(tmp)
     write_fast_copy(out)  # what the workers read at start-up (see scenes.scene_string)

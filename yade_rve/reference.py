@@ -1,4 +1,5 @@
-"""Pure-DEM reference tests on one RVE (no FEM): biaxial, simple shear, cyclic simple shear.
+"""Pure-DEM reference tests on one RVE (no FEM): biaxial, simple shear, cyclic simple shear (2D discs) and
+triaxial compression (3D spheres).
 
 Each test drives the periodic cell through its velocity gradient with some
 components strain-controlled (at the coupling's DEM rate, ``strain_per_step``
@@ -8,7 +9,8 @@ the discs carry the cell's spin (the skew part of the velocity gradient) in
 their angular velocities exactly while the cell turns at that rate.  Strains are engineering, from the cell's deformation gradient
 F (exx = Fxx - 1, eyy = Fyy - 1, gamma = Fxy, ev = det F - 1); stresses in Pa;
 tension positive throughout.  p = -(sxx + syy)/2 (positive in compression),
-q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).
+q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).  Triaxial (3D): axial = ezz, p = -(sxx + syy + szz)/3,
+q = sqrt(3 J2) (= |szz - sxx| when sxx = syy and no shear), volumetric strain det F - 1.
 """
 import math
 
@@ -17,13 +19,13 @@ import numpy as np
 from .yade_env import O, Matrix3, utils
 from . import homogenise
 from . import files
-from .deformation import _add_spin
+from .deformation import _add_spin, spin_of
+from .exchange import VOIGT_PAIRS
 
 COLUMNS = ("axial_strain", "lateral_strain", "volumetric_strain", "shear_strain", "sxx", "syy", "sxy",
            "p", "q", "void_ratio", "dem_steps")
-
-
-VOIGT = {(0, 0): 0, (1, 1): 1, (0, 1): 2}  # velGrad component -> Voigt index (L01 alone is a simple shear)
+COLUMNS_3D = ("axial_strain", "lateral_strain", "volumetric_strain", "sxx", "syy", "szz", "syz", "sxz", "sxy",
+              "p", "q", "void_ratio", "dem_steps")
 
 
 def p_q(s):
@@ -38,7 +40,8 @@ class MixedControl:
     ``strain_per_step`` is the largest strain increment per DEM step; the servo
     updates its rates every ``chunk`` steps from the stress error and the
     diagonal of the Eq. 5 tangent.  Stress targets are keyed by velGrad
-    component: (0, 0) sxx, (1, 1) syy, (0, 1) sxy.
+    component: (0, 0) sxx, (1, 1) syy, (0, 1) sxy (and in 3D (2, 2) szz, (1, 2) syz, (0, 2) sxz); a shear
+    component (i, j), i < j, is driven through L_ij alone (a simple shear).
     """
 
     def __init__(self, strain_per_step=1e-5, chunk=2, gain=10):
@@ -48,7 +51,9 @@ class MixedControl:
         self.f_start = np.array(O.cell.trsf)
         self.steps = 0
         self.states = [b.state for b in O.bodies]
-        self.spin = 0.0  # the cell's spin (rad/s) now on the discs
+        self.dim = homogenise.dimension()
+        self.voigt = {pair: v for v, pair in enumerate(VOIGT_PAIRS[self.dim])}
+        self.spin = np.zeros(3)  # the cell's spin (rad/s) now on the particles
 
     def strains(self):
         f = np.array(O.cell.trsf) @ np.linalg.inv(self.f_start)
@@ -56,13 +61,13 @@ class MixedControl:
 
     def advance(self, strain_rates, stress_targets):
         """Run one chunk.  strain_rates: {(i, j): strain per DEM step}; stress_targets: {(i, i): Pa}."""
-        s, d = homogenise.stress_and_tangent()
+        s, d = homogenise.stress_and_tangent(self.dim)
         inc = np.zeros((3, 3))  # strain increment per DEM step
         for (i, j), r in strain_rates.items():
             inc[i, j] = r
         for (i, j), target in stress_targets.items():
             # dstress_v ~ D_vv * dstrain_v: the strain that closes a share of the error over a chunk
-            v = VOIGT[(i, j)]
+            v = self.voigt[(i, j)]
             inc[i, j] = self.gain * (target - s[v]) / max(d[v, v], 1.0) / self.chunk
         # no component faster than the DEM rate: slow the whole increment down, keeping its direction
         peak = np.max(np.abs(inc))
@@ -71,12 +76,24 @@ class MixedControl:
         lg = inc / O.dt
         O.cell.velGrad = Matrix3(*lg.ravel())
         O.step()  # still at the previous rate (YADE's one-step lag), with its spin on the discs
-        spin = 0.5 * (lg[1, 0] - lg[0, 1])
+        spin = spin_of(lg)
         _add_spin(self.states, spin - self.spin)  # the discs turn with the cell, as in the coupled RVE
         self.spin = spin
         for _ in range(self.chunk - 1):
             O.step()
         self.steps += self.chunk
+
+    def gradient(self):
+        """Deformation gradient of the cell since the start of the test (3x3)."""
+        return np.array(O.cell.trsf) @ np.linalg.inv(self.f_start)
+
+    def row_3d(self):
+        s, _ = homogenise.stress_and_tangent(3)
+        f = self.gradient()
+        return dict(axial_strain=f[2, 2] - 1, lateral_strain=0.5 * (f[0, 0] + f[1, 1]) - 1,
+                    volumetric_strain=np.linalg.det(f) - 1, **dict(zip(("sxx", "syy", "szz", "syz", "sxz", "sxy"), s)),
+                    p=float(p_q_3d(s)[0]), q=float(p_q_3d(s)[1]), void_ratio=homogenise.void_ratio(3),
+                    dem_steps=self.steps)
 
     def row(self):
         s, _ = homogenise.stress_and_tangent()
@@ -103,6 +120,36 @@ def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100
         ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -pressure, (0, 1): 0.0})
         if -ctl.strains()[1] >= nxt - 1e-12:
             out.append(ctl.row())
+            nxt += every
+    return out
+
+
+def p_q_3d(s):
+    """Mean pressure p = -tr(sigma)/3 (positive in compression) and q = sqrt(3 J2) of 3D Voigt stresses."""
+    s = np.asarray(s, dtype=float)
+    p = -(s[..., 0] + s[..., 1] + s[..., 2]) / 3
+    dev = s[..., :3] + p[..., None]
+    j2 = 0.5 * np.sum(dev ** 2, axis=-1) + np.sum(s[..., 3:] ** 2, axis=-1)
+    return p, np.sqrt(3 * j2)
+
+
+def run_triaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100, servo_gain=10):
+    """Triaxial compression of a 3D RVE: ezz strain-controlled to -|axial_strain|, sxx and syy held at
+    -pressure, the three shear stresses servoed to zero (free shears, as the single brick between smooth
+    platens with pressure on its sides)."""
+    O.load(str(rve_path))
+    ctl = MixedControl(strain_per_step, gain=servo_gain)
+    if ctl.dim != 3:
+        raise ValueError(f"{rve_path}: a triaxial test needs a 3D (sphere) RVE, this one is {ctl.dim}D")
+    target = -abs(axial_strain)
+    out = [ctl.row_3d()]
+    every = abs(target) / rows
+    nxt = every
+    while ctl.gradient()[2, 2] - 1 > target:
+        ctl.advance({(2, 2): -strain_per_step},
+                    {(0, 0): -pressure, (1, 1): -pressure, (1, 2): 0.0, (0, 2): 0.0, (0, 1): 0.0})
+        if 1 - ctl.gradient()[2, 2] >= nxt - 1e-12:
+            out.append(ctl.row_3d())
             nxt += every
     return out
 
@@ -154,4 +201,4 @@ def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_st
 
 def write_csv(rows, path):
     """Write the reference rows to ``path`` atomically (the COLUMNS first)."""
-    files.write_csv(path, rows, first=COLUMNS)
+    files.write_csv(path, rows, first=COLUMNS_3D if "szz" in rows[0] else COLUMNS)

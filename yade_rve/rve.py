@@ -2,7 +2,7 @@
 
 The RVE object is the YADE half of the exchange (see :mod:`yade_rve.exchange`):
 ``apply(dH)`` deforms the last converged state by the displacement-gradient
-increment ``dH`` (2x2, d(du)/dx, full, rotation included, relative to the
+increment ``dH`` (dim x dim: 2x2 for discs, 3x3 for spheres; d(du)/dx, full, rotation included, relative to the
 converged configuration; :mod:`yade_rve.deformation`) and returns stress and
 tangent; ``commit()`` makes that trial state the converged one and returns its
 micro state; ``revert()`` discards it.  Sign convention: tension positive; units SI.
@@ -23,7 +23,7 @@ TANGENTS = ("eq5", "perturbation")
 
 
 class RVE:
-    """A periodic 2D disc packing at one Gauss point, with its converged state in memory.
+    """A periodic packing (2D discs or 3D spheres, ``dim``) at one Gauss point, with its converged state in memory.
 
     Parameters: ``state`` is a scene string (``O.sceneToString()``) or a path to a
     YADE file (.xml.bz2 or .yade.gz); ``strain_per_step`` is the largest strain
@@ -51,7 +51,7 @@ class RVE:
             raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self._snapshots = bool(snapshots) or not own_scene
         self._states = None  # the discs' State objects of the scene, while it is not replaced
-        self._spin = 0.0     # cell spin (rad/s) still on the discs after the last deformation
+        self._spin = None    # cell spin (rad/s, 3-vector) still on the particles after the last deformation
         if is_scene_string(state):
             if own_scene:
                 self._load_string(state)
@@ -64,6 +64,7 @@ class RVE:
                 print(f"RVE {state}: its cell had a pending velocity gradient ({pending:.3g} /s), consumed by "
                       "one DEM step", file=sys.stderr, flush=True)
             state = O.sceneToString() if self._snapshots else None
+        self.dim = homogenise.dimension()
         # without snapshots the scene itself is the converged state (see ``snapshots``)
         self._converged = state if self._snapshots else None
         self.strain_per_step = float(strain_per_step)
@@ -85,13 +86,13 @@ class RVE:
     def _load_string(self, state):
         """Replace the active scene by the scene string ``state`` (its bodies are new objects)."""
         O.stringToScene(state)
-        self._states, self._spin = None, 0.0
+        self._states, self._spin = None, None
 
     def _stop_spin(self):
         """Take the cell's spin of the last deformation off the discs (see _deform); the scene is active."""
-        if self._spin:
+        if self._spin is not None:
             _add_spin(self._body_states(), -self._spin)
-            self._spin = 0.0
+            self._spin = None
 
     def _body_states(self):
         """The State of every disc of the active scene (cached: fetching them costs ~1 ms per 400 discs)."""
@@ -100,14 +101,16 @@ class RVE:
         return self._states
 
     def apply(self, dH, steps=None):
-        """Deform the converged state by dH; return (stress[3], tangent[3x3], step info dict).
+        """Deform the converged state by dH; return (stress, tangent, step info dict) in the Voigt order.
 
-        ``dH`` is the 2x2 displacement-gradient increment (full); the cell's
+        ``dH`` is the dim x dim displacement-gradient increment (full); the cell's
         deformation gradient changes exactly by I + dH (checked on ``O.cell.trsf``).
         ``steps`` overrides the number of DEM steps (default: from strain_per_step).
         The trial stays in the scene (its own scene with ``own_scene``) until commit().
         """
-        dH = np.asarray(dH, dtype=float).reshape(2, 2)
+        dH = np.asarray(dH, dtype=float)
+        if dH.shape != (self.dim, self.dim):
+            raise ValueError(f"a {self.dim}D RVE takes a {self.dim}x{self.dim} increment, got shape {dH.shape}")
         if not np.all(np.isfinite(dH)):
             raise ValueError(f"non-finite deformation increment {dH.tolist()}")
         t0 = time.perf_counter()
@@ -122,7 +125,7 @@ class RVE:
         if self.relax_tol is not None:
             self._stop_spin()
             relax_steps = relax(self.relax_tol, self.relax_max_steps)
-        stress, tangent = homogenise.stress_and_tangent()
+        stress, tangent = homogenise.stress_and_tangent(self.dim)
         if self.tangent == "perturbation":
             tangent = trial_tangent(self)
         info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t1,
@@ -155,7 +158,7 @@ class RVE:
         self._activate()
         self._stop_spin()
         if self._micro is None:
-            self._micro = homogenise.micro_state(self._body_states())
+            self._micro = homogenise.micro_state(self._body_states(), self.dim)
         return self._micro
 
     def revert(self):
@@ -192,28 +195,33 @@ class RVE:
             O.save(tmp)
 
     def converged_response(self):
-        """Stress [sxx, syy, sxy] (Pa) and Eq. 5 tangent (3x3, Pa) of the converged state, without a DEM step.
+        """Stress (Voigt, Pa) and Eq. 5 tangent (Pa) of the converged state, without a DEM step.
 
         (Eq. 5 whatever ``tangent`` says: a perturbation would step the converged state.)"""
         self._restore()
-        return homogenise.stress_and_tangent()
+        return homogenise.stress_and_tangent(self.dim)
 
 
 def trial_tangent(rve):
-    """Forward-difference tangent (3x3) at an RVE's trial state (``--tangent perturbation``); the trial is kept.
+    """Forward-difference tangent at an RVE's trial state (``--tangent perturbation``); the trial is kept.
 
-    Columns [exx, eyy, gamma = 2 exy]: each applies ``rve.perturbation`` strain over as many DEM steps as
-    the rate allows, against the same number of steps at zero deformation (so that the trial's own drift
-    cancels)."""
+    One column per Voigt strain component (engineering shears): each applies ``rve.perturbation`` strain
+    over as many DEM steps as the rate allows, against the same number of steps at zero deformation (so
+    that the trial's own drift cancels)."""
+    from .exchange import VOIGT_PAIRS
     rve._stop_spin()
     trial = O.sceneToString()
     eps = rve.perturbation
     ns = dem_steps_for(np.array([[eps]]), rve.strain_per_step)
+    dim = rve.dim
     out = []
-    for dh in (np.zeros((2, 2)), np.array([[eps, 0], [0, 0]]), np.array([[0, 0], [0, eps]]),
-               np.array([[0, eps / 2], [eps / 2, 0]])):
+    for pair in [None, *VOIGT_PAIRS[dim]]:
+        dh = np.zeros((dim, dim))
+        if pair is not None:
+            i, j = pair
+            dh[i, j] = dh[j, i] = eps if i == j else eps / 2
         rve._load_string(trial)
         _deform(dh, ns, rve._body_states())  # its spin stays: the state is dropped
-        out.append(homogenise.stress_and_tangent()[0])
+        out.append(homogenise.stress_and_tangent(dim)[0])
     rve._load_string(trial)
     return np.column_stack([(s - out[0]) / eps for s in out[1:]])

@@ -7,7 +7,7 @@ sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
 
 from yade import utils  # noqa: E402
 
-utils.readParamsFromTable(state="", trial="", result="", dh00=0.0, dh01=0.0, dh10=0.0, dh11=0.0,
+utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
                           rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
 from yade.params import table  # noqa: E402
 
