@@ -6,7 +6,7 @@ free shears) to 5 % axial strain at the DEM rate 1e-5.  At every 0.5 % of axial 
 standard deviation of q/p (q = sqrt(3 J2), p = -tr/3) and of the volumetric strain.  The scatter of one RVE
 (seed to seed) is what the size buys; the cost per DEM step grows with N.
 
-Usage: scripts/py benchmarks/rve_size_3d.py [--sizes 250 500 1000] [--seeds 3] [--plot-only]
+Usage: scripts/py benchmarks/rve_size_3d.py [--sizes 250 500 1000] [--seeds 3] [--work DIR] [--plot-only]
 Writes benchmarks/results/rve_size_3d.csv (per size and level), rve_size_3d_runs.csv (per run) and
 rve_size_3d.png.  Not a timed test.
 """
@@ -32,13 +32,18 @@ def one_run(n, seed, work):
     from yade_rve.files import read_csv
     import json
     rve = os.path.join(work, f"n{n}_s{seed}.xml.bz2")
-    t0 = time.perf_counter()
-    yade_rve("prepare", "--dim", 3, "--particles", n, "--seed", seed, "--out", rve)
-    t1 = time.perf_counter()
     out = os.path.join(work, f"ref_n{n}_s{seed}")
-    yade_rve("reference", "--rve", rve, "--test", "triaxial", "--axial-strain", LEVELS[-1] + 1e-4,
-             "--strain-per-step", RATE, "--out", out)
-    t2 = time.perf_counter()
+    done = os.path.join(work, f"n{n}_s{seed}_seconds.json")
+    if os.path.exists(done):  # a run of an earlier call with the same --work
+        t0, t1, t2 = json.load(open(done))
+    else:
+        t0 = time.perf_counter()
+        yade_rve("prepare", "--dim", 3, "--particles", n, "--seed", seed, "--out", rve)
+        t1 = time.perf_counter()
+        yade_rve("reference", "--rve", rve, "--test", "triaxial", "--axial-strain", LEVELS[-1] + 1e-4,
+                 "--strain-per-step", RATE, "--out", out)
+        t2 = time.perf_counter()
+        json.dump([t0, t1, t2], open(done, "w"))
     ref = read_csv(os.path.join(out, "response.csv"))
     ea = -np.asarray(ref["axial_strain"])
     qp = np.interp(LEVELS, ea, ref["q"] / ref["p"])
@@ -95,9 +100,11 @@ def main():
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--plot-only", action="store_true")
+    ap.add_argument("--work", default=None, help="work folder; runs already in it are reused (default: a new one)")
     args = ap.parse_args()
     if not args.plot_only:
-        work = tempfile.mkdtemp(prefix="rve_size_3d_")
+        work = args.work or tempfile.mkdtemp(prefix="rve_size_3d_")
+        os.makedirs(work, exist_ok=True)
         jobs = [(n, s) for n in args.sizes for s in range(1, args.seeds + 1)]
         with ThreadPoolExecutor(args.jobs) as pool:
             runs = list(pool.map(lambda job: one_run(*job, work), jobs))

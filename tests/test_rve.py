@@ -157,3 +157,102 @@ def test_references_through_yade_batch_report_failed_jobs(tmp_path):
     assert "table line 4: FAILED" in p.stdout
     rows = list(csv.DictReader(open(tmp_path / "o" / "line_3" / "response.csv")))
     assert abs(float(rows[-1]["sxx"]) + 2e5) < 0.05 * 2e5     # the pressure of its own line
+
+
+# -- 3D: sphere RVEs ------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def checks_3d(tmp_path_factory):
+    work = tmp_path_factory.mktemp("rve3d")
+    out = run_py(ROOT / "tests" / "yade_checks_3d.py", str(work), timeout=600)
+    line = [l for l in out.splitlines() if l.startswith("RESULT ")][-1]
+    return json.loads(line[7:]), work
+
+
+def test_3d_packing_is_isotropic_at_target(checks_3d):
+    r, _ = checks_3d
+    p = r["prepared"]
+    assert r["dim"] == 3 and p["dim"] == 3 and p["particles"] == 150
+    for k in ("stress_xx", "stress_yy", "stress_zz"):  # isotropic to 0.2 %
+        assert abs(p[k] + 1e5) < 2e2, (k, p[k])
+    for k in ("stress_yz", "stress_xz", "stress_xy"):
+        assert abs(p[k]) < 2e2, (k, p[k])
+    assert 0.4 < p["void_ratio"] < 0.8 and p["coordination"] > 4 and np.shape(p["fabric"]) == (3, 3)
+
+
+def test_3d_stress_is_eq4_in_the_voigt_order(checks_3d):
+    r, _ = checks_3d
+    eq4, ys = np.array(r["eq4"]), np.array(r["getStress"])
+    assert np.abs(eq4 - ys).max() <= 1e-10 * np.abs(ys).max()
+    sym = 0.5 * (ys + ys.T)
+    expected = [sym[0, 0], sym[1, 1], sym[2, 2], sym[1, 2], sym[0, 2], sym[0, 1]]
+    assert np.allclose(r["stress_and_tangent"], expected, rtol=1e-12, atol=0)
+
+
+def test_3d_increment_is_applied_exactly(checks_3d):
+    r, _ = checks_3d
+    assert r["increment_error"] < 1e-12 and r["rotation_increment_error"] < 1e-12 and r["bit_identical"]
+    assert r["tangent_shape"] == [6, 6] and r["tangent_symmetric"]
+    assert "3x3" in r["wrong_shape"]
+
+
+def test_3d_rotation_is_objective(checks_3d):
+    """A rigid 0.01 rad rotation of a loaded RVE rotates its stress: the rotated-back stress differs from the
+    unrotated run by the packing's own dynamic noise (measured 5e-4 of the stress), a tenth of what the
+    rotation changes in the components (4.5e-3), which a stress that did not turn would miss in full."""
+    r, _ = checks_3d
+    assert r["rotation_change"] > 2e-3
+    assert r["rotation_error"] < 0.25 * r["rotation_change"], (r["rotation_error"], r["rotation_change"])
+
+
+def test_3d_tangents_and_shear_convention(checks_3d):
+    """At a loaded state the Eq. 5 tangent is within 25 % of central differences of the DEM (measured 13 %;
+    its diagonal, shears included, 0.80 to 0.94 of it: a tangent for tensor shears would give 0.4 or 1.7 on the
+    shear diagonal).  The --tangent perturbation option agrees with central differences to 3 % (measured 1 %)."""
+    r, _ = checks_3d
+    eq5, central = np.array(r["loaded_eq5"]), np.array(r["loaded_central"])
+    assert np.linalg.norm(eq5 - central) < 0.25 * np.linalg.norm(central)
+    ratio = np.diag(eq5) / np.diag(central)
+    assert np.all((ratio > 0.7) & (ratio < 1.3)), ratio
+    trial, prepared = np.array(r["trial_tangent"]), np.array(r["prepared_central"])
+    assert np.linalg.norm(trial - prepared) < 0.03 * np.linalg.norm(prepared)
+
+
+def test_3d_commit_revert_and_saved_state(checks_3d):
+    r, work = checks_3d
+    assert r["revert_keeps"] and r["commit_moves"]
+    m = r["micro"]
+    assert set(m) == set(MICRO_KEYS) and 0.4 < m["void_ratio"] < 0.8
+    assert abs(m["fabric_xx"] + m["fabric_yy"] + m["fabric_zz"] - 1) < 1e-9 and m["rotation"] >= 0
+    code = ("import sys, json, numpy as np; sys.path.insert(0, %r)\n"
+            "from yade_rve.rve import RVE\n"
+            "dH = np.array([[4e-4, 2e-4, -1e-4], [-1e-4, 3e-4, 2e-4], [1e-4, -2e-4, -1e-3]])\n"
+            "print('RESULT', json.dumps(RVE(%r).apply(dH)[0].tolist()))") % (str(ROOT), str(work / "committed.xml.bz2"))
+    other = np.array(json.loads(run_py("-c", code).split("RESULT")[-1]))
+    assert np.abs(other - np.array(r["in_memory_next"])).max() <= 1e-9 * np.abs(other).max()
+
+
+def test_3d_micro_output_and_triaxial_reference(checks_3d, tmp_path):
+    """Force chains of a 3D state, and the pure-DEM triaxial test: lateral stresses held at the confining
+    pressure, shear stresses near zero, the deviator rising and the dense packing dilating."""
+    r, work = checks_3d
+    run_py("-m", "yade_rve", "micro", "--rve", work / "committed.xml.bz2", "--out", tmp_path / "m", "--name", "gp")
+    assert "force_n" in next((tmp_path / "m").glob("gp-intrs*.vtk")).read_text()
+    assert json.load(open(tmp_path / "m" / "gp_micro.json"))["dim"] == 3
+    run_py("-m", "yade_rve", "reference", "--rve", work / "s.xml.bz2", "--test", "triaxial", "--axial-strain", 0.02,
+           "--strain-per-step", 3e-5, "--out", tmp_path / "ref")
+    rows = list(csv.DictReader(open(tmp_path / "ref" / "response.csv")))
+    col = {k: np.array([float(x[k]) for x in rows]) for k in rows[0]}
+    assert col["axial_strain"][-1] < -0.0199
+    late = slice(len(rows) // 4, None)
+    for k in ("sxx", "syy"):  # servoed: on average at -100 kPa; a 150-sphere RVE slips in bursts of a few %
+        assert abs(col[k][late].mean() + 1e5) < 1e3 and col[k][late].std() < 3e3, (k, col[k][late].mean(),
+                                                                                   col[k][late].std())
+    for k in ("syz", "sxz", "sxy"):  # servoed to zero: no drift, scatter 2 % of p (measured; unservoed: ~10 %)
+        p_mean = col["p"][late].mean()
+        assert abs(col[k][late].mean()) < 0.01 * p_mean and col[k][late].std() < 0.05 * p_mean, (k, col[k][late].std())
+    assert col["q"][late].mean() > 0.8 * col["p"][late].mean() and col["volumetric_strain"][-1] > 0.003
+    # the other dimension's test is refused
+    p = subprocess.run([PY, "-m", "yade_rve", "reference", "--rve", str(work / "s.xml.bz2"), "--test", "biaxial",
+                        "--out", str(tmp_path / "bad")], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "3D RVE" in p.stderr and not (tmp_path / "bad" / "response.csv").exists()

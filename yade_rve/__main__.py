@@ -140,6 +140,18 @@ def main(argv=None):
     if not os.access(args.out, os.W_OK):
         sys.exit(f"error: --out {args.out}: not writable")
     from . import reference
+    try:
+        rows = _reference_rows(reference, args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    reference.write_csv(rows, os.path.join(args.out, "response.csv"))
+    print(f"wrote {len(rows)} rows to {os.path.join(args.out, 'response.csv')}")
+    return 0
+
+
+def _reference_rows(reference, args):
+    """The rows of the pure-DEM test ``args.test``."""
     if args.test == "triaxial":
         rows = reference.run_triaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
     elif args.test == "biaxial":
@@ -149,9 +161,7 @@ def main(argv=None):
     else:
         rows = reference.run_cyclic_simple_shear(args.rve, args.pressure, args.amplitude, args.cycles,
                                                  args.strain_per_step, args.constant_volume)
-    reference.write_csv(rows, os.path.join(args.out, "response.csv"))
-    print(f"wrote {len(rows)} rows to {os.path.join(args.out, 'response.csv')}")
-    return 0
+    return rows
 
 
 if __name__ == "__main__":

@@ -66,12 +66,14 @@ def stress_and_tangent(dim=None):
 
 
 def contact_normals():
-    """Angles (rad, in [0, pi)) of the real contacts' normals and their normal force magnitudes (N)."""
+    """Angles (rad, in [0, pi)) of the real contacts' normals and their normal force magnitudes (N): in 2D in
+    the x-y plane, in 3D of the normals projected on the x-z plane (z: the triaxial test's axis)."""
     ang, fn = [], []
+    up = 1 if dimension() == 2 else 2
     for i in O.interactions:
         if i.isReal:
             n = i.geom.normal
-            ang.append(math.atan2(n[1], n[0]) % math.pi)
+            ang.append(math.atan2(n[up], n[0]) % math.pi)
             fn.append(i.phys.normalForce.norm())
     return np.array(ang), np.array(fn)
 

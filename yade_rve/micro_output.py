@@ -1,11 +1,13 @@
 """Micro output of one RVE state for ParaView and plots (paper Figs. 6 and 9b).
 
-* ``<name>-spheres-00000000.vtk``: discs (radius, in-plane rotation in rad, counter-clockwise positive);
-* ``<name>-intrs-00000000.vtk``: contact-force network as lines between disc centres with
+* ``<name>-spheres-00000000.vtk``: discs (radius, in-plane rotation in rad, counter-clockwise positive) or, in 3D,
+  spheres (radius, rotation angle in rad);
+* ``<name>-intrs-00000000.vtk``: contact-force network as lines between particle centres with
   the normal force magnitude ``force_n`` (N) and shear force magnitude ``force_s``
   (colour/tube by force_n in ParaView to see force chains);
 * ``<name>_rose.csv``: contact-normal distribution, 18 bins over [0, pi) (rad), counts and
-  summed normal force; ``<name>_rose.png``: its rose diagram (both directions drawn);
+  summed normal force (in 3D of the normals projected on the x-z plane, z the axial direction);
+  ``<name>_rose.png``: its rose diagram (both directions drawn);
 * ``<name>_micro.json``: the state's micro descriptors (:func:`homogenise.summary`: void ratio,
   coordination, fabric, rotation, sliding share, stress in Pa, tension positive).
 """
@@ -43,7 +45,8 @@ def write_micro(state_path, out_dir, name):
         with atomic_path(os.path.join(out_dir, f"{name}.xml.bz2")) as tmp:
             O.save(tmp)
     vtk = export.VTKExporter(os.path.join(out_dir, name))
-    vtk.exportSpheres(what=dict(radius="b.shape.radius", rotation="b.state.rot()[2]"))
+    rotation = "b.state.rot()[2]" if homogenise.dimension() == 2 else "b.state.rot().norm()"
+    vtk.exportSpheres(what=dict(radius="b.shape.radius", rotation=rotation))
     vtk.exportInteractions(what=dict(force_n="i.phys.normalForce.norm()", force_s="i.phys.shearForce.norm()"))
     edges, counts, force = rose_data()
     lines = ["angle_from_rad,angle_to_rad,contacts,normal_force_N"]

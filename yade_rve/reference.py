@@ -28,6 +28,14 @@ COLUMNS_3D = ("axial_strain", "lateral_strain", "volumetric_strain", "sxx", "syy
               "p", "q", "void_ratio", "dem_steps")
 
 
+def load(rve_path, dim):
+    """Load the RVE ``rve_path`` for a test of dimension ``dim``; ValueError naming it if it has the other one."""
+    O.load(str(rve_path))
+    if homogenise.dimension() != dim:
+        raise ValueError(f"--rve {rve_path} is a {homogenise.dimension()}D RVE; this test needs a {dim}D one "
+                         f"({'discs' if dim == 2 else 'spheres'})")
+
+
 def p_q(s):
     """Mean pressure p (positive in compression) and deviator q = s1 - s3 of [sxx, syy, sxy]."""
     s = np.asarray(s, dtype=float)
@@ -110,7 +118,7 @@ def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100
     The shear stress is servoed to zero through the simple shear Fxy, as in a sample between
     smooth platens with pressure on its sides (the single FEM element): a packing that
     develops shear stress is free to shear, instead of being held at gamma = 0."""
-    O.load(str(rve_path))
+    load(rve_path, 2)
     ctl = MixedControl(strain_per_step, gain=servo_gain)
     target = -abs(axial_strain)
     out = [ctl.row()]
@@ -137,10 +145,8 @@ def run_triaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=10
     """Triaxial compression of a 3D RVE: ezz strain-controlled to -|axial_strain|, sxx and syy held at
     -pressure, the three shear stresses servoed to zero (free shears, as the single brick between smooth
     platens with pressure on its sides)."""
-    O.load(str(rve_path))
+    load(rve_path, 3)
     ctl = MixedControl(strain_per_step, gain=servo_gain)
-    if ctl.dim != 3:
-        raise ValueError(f"{rve_path}: a triaxial test needs a 3D (sphere) RVE, this one is {ctl.dim}D")
     target = -abs(axial_strain)
     out = [ctl.row_3d()]
     every = abs(target) / rows
@@ -156,7 +162,7 @@ def run_triaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=10
 
 def run_simple_shear(rve_path, pressure, shear_strain, strain_per_step=1e-5, rows=100):
     """Simple shear at constant normal stress: gamma = Fxy to shear_strain, syy held at -pressure, exx = 0."""
-    O.load(str(rve_path))
+    load(rve_path, 2)
     ctl = MixedControl(strain_per_step)
     out = [ctl.row()]
     every = abs(shear_strain) / rows
@@ -176,7 +182,7 @@ def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_st
     syy held at -pressure.  Constant volume: strain-controlled, gamma reverses at +-amplitude
     (a strain), eyy = exx = 0.  Stops after ``cycles`` full cycles, at liquefaction
     (p below liquefaction_ratio x initial p) or after max_steps."""
-    O.load(str(rve_path))
+    load(rve_path, 2)
     ctl = MixedControl(strain_per_step)
     out = [dict(ctl.row(), cycle=0)]
     p0 = out[0]["p"]
