@@ -24,7 +24,7 @@ def label(bar, title):
     bar.TitleFontSize = bar.LabelFontSize = 14
 
 
-def view(size):
+def view(size, three_d=False):
     v = CreateView("RenderView")
     v.ViewSize = size
     v.OrientationAxesVisibility = 0
@@ -33,8 +33,14 @@ def view(size):
         v.UseColorPaletteForBackground = 0
     except AttributeError:
         pass
-    v.InteractionMode = "2D"
+    v.InteractionMode = "3D" if three_d else "2D"
     return v
+
+
+def oblique(v):
+    """An oblique view of a 3D specimen (z up), from the x, -y, z octant."""
+    v.CameraPosition, v.CameraFocalPoint, v.CameraViewUp = [1.0, -1.4, 0.9], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]
+    v.ResetCamera()
 
 
 def fields(out, render_dir):
@@ -42,8 +48,10 @@ def fields(out, render_dir):
     t = reader.TimestepValues[-1]
     warp = WarpByVector(Input=reader, Vectors=["POINTS", "displacement"])
     warp.UpdatePipeline(t)
+    bounds = warp.GetDataInformation().GetBounds()
+    three_d = bounds[5] - bounds[4] > 1e-9 * (bounds[1] - bounds[0])
     for field, title in FIELDS.items():
-        v = view([700, 900])
+        v = view([700, 900], three_d)
         v.ViewTime = t
         d = Show(warp, v)
         ColorBy(d, ("CELLS", field))
@@ -53,7 +61,7 @@ def fields(out, render_dir):
         lut.RescaleTransferFunction(lo, hi if hi > lo else lo + 1e-12)
         d.SetScalarBarVisibility(v, True)
         label(GetScalarBar(lut, v), title)
-        v.ResetCamera()
+        oblique(v) if three_d else v.ResetCamera()
         SaveScreenshot(os.path.join(render_dir, f"fields_{field}.png"), v, ImageResolution=[700, 900])
         Delete(v)
 

@@ -7,9 +7,11 @@ top (pushed down, no lateral motion).  Smooth: only the vertical displacement pr
 bottom's corner at the origin fixed horizontally and its corner (W, 0, 0) in y (no rigid motion; the shears
 stay free, as in the pure-DEM test).  The four sides carry the pressure (Pa, compression positive) on the
 current configuration.  Strains are engineering, tension positive: axial = H / H0 - 1, lateral = the mean
-of W / W0 - 1 and D / D0 - 1, volumetric = V / V0 - 1.  Boundary stresses from resultant forces: szz = the
-top's vertical force / its current area, sxx and syy likewise on the sides x = W and y = D (Pa); p =
--(sxx + syy + szz) / 3, q = sqrt(3 J2) of diag(sxx, syy, szz) (= |szz - sxx| when sxx = syy).
+of W / W0 - 1 and D / D0 - 1 (between the mean positions of opposite faces), volumetric = V / V0 - 1.
+Boundary stresses from resultant forces: szz = the top's vertical force / its current area (as the authors'
+code reports it); with smooth platens sxx and syy likewise on the sides x = W and y = D, with rough platens
+the applied confining stress -pressure (the sides' nodes on the platens carry the platens' shear reactions
+too); p = -(sxx + syy + szz) / 3, q = sqrt(3 J2) of diag(sxx, syy, szz) (= |szz - sxx| when sxx = syy), Pa.
 """
 from dataclasses import dataclass
 
@@ -81,8 +83,11 @@ class TriaxialSpecimen(Specimen):
         w = solver.boundary_mean("x1", 0) - solver.boundary_mean("x0", 0)
         d = solver.boundary_mean("y1", 1) - solver.boundary_mean("y0", 1)
         szz = solver.boundary_force("top", 2) / solver.boundary_length("top")
-        sxx = solver.boundary_force("x1", 0) / solver.boundary_length("x1")
-        syy = solver.boundary_force("y1", 1) / solver.boundary_length("y1")
+        if self.rough:
+            sxx = syy = -self.pressure
+        else:
+            sxx = solver.boundary_force("x1", 0) / solver.boundary_length("x1")
+            syy = solver.boundary_force("y1", 1) / solver.boundary_length("y1")
         p, q = voigt.p_q(np.array([sxx, syy, szz, 0.0, 0.0, 0.0]), 3)
         return dict(axial_strain=h / self.height - 1, lateral_strain=0.5 * (w / self.width + d / self.depth) - 1,
                     volumetric_strain=solver.area() / (self.width * self.depth * self.height) - 1,

@@ -6,6 +6,9 @@ Usage: elastic_check.py CHECK [FAMILY DEGREE QDEGREE]  (default CG 1 2: Q1 with 
   measured lateral strain and top force against the closed form (below);
 * ``rotation``: a pre-stressed block turned rigidly by 30 degrees in 10 steps (bottom edge prescribed,
   the other edges under their pressures, which turn with them): Cauchy stress, displacement, residuals;
+* ``triaxial``: 3 steps of the homogeneous 3D triaxial test (a 2 x 2 x 3 box of hexahedra, smooth platens,
+  follower pressure on the four sides): lateral strain and axial stress against the closed form
+  ex = ey = -nu ez (Hencky), szz = -p + E ez;
 * ``cuts``: one step of 60 % compression, whose first iterate (max|dH| = 0.6) must fail and cut the step:
   the accumulated deviatoric strain against the sum over the two sub-steps.
 
@@ -124,6 +127,28 @@ def cuts():
     return out
 
 
-result = {"biaxial": biaxial, "rotation": rotation, "cuts": cuts}[check]()
+def triaxial():
+    from coupling.triaxial import TriaxialSpecimen
+    p = 2e4
+    spec = TriaxialSpecimen(nx=2, ny=2, nz=3, pressure=p, strain_per_step=1e-3, rough=False,
+                            element=(family, degree), qdegree=qdegree)
+    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(),
+                              lambda gps: ElasticFarm(gps, E, NU, (-p, -p, -p, 0.0, 0.0, 0.0)),
+                              spec.dirichlet(), spec.loads(), element=spec.element, qdegree=spec.qdegree,
+                              options=TIGHT, log=lambda *a, **k: None)
+    rows = []
+    for _ in range(3):
+        rep = solver.step()
+        r = spec.response(solver)
+        ez = np.log(1 + r["axial_strain"])
+        rows.append(dict(iterations=rep.iterations, residual=rep.residual, axial=r["axial_strain"],
+                         lateral=r["lateral_strain"], lateral_exact=np.expm1(-NU * ez),
+                         szz=r["szz"], szz_exact=-p + E * ez, sxx=r["sxx"], syy=r["syy"],
+                         volumetric=r["volumetric_strain"], volumetric_exact=np.expm1((1 - 2 * NU) * ez)))
+    solver.close()
+    return dict(rows=rows, nq=solver.q.nq, n=comm.allreduce(solver.q.n, op=MPI.SUM))
+
+
+result = {"biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial}[check]()
 if comm.rank == 0:
     print("RESULT " + json.dumps(result))

@@ -37,6 +37,32 @@ def test_homogeneous_biaxial_matches_the_closed_form_on_1_and_2_ranks(elastic_ru
                                                                         rel=1e-10)
 
 
+def _triaxial_closed_form_holds(r):
+    for row in r["rows"]:
+        assert row["residual"] < 1e-10
+        for k in ("lateral", "szz", "volumetric"):
+            assert abs(row[k] - row[k + "_exact"]) < 1e-9 * abs(row[k + "_exact"]), k
+        assert abs(row["sxx"] + 2e4) < 1e-9 * 2e4 and abs(row["syy"] + 2e4) < 1e-9 * 2e4
+
+
+def test_homogeneous_triaxial_3d_matches_the_closed_form_on_1_and_2_ranks():
+    """3D through the same solver: 8-node bricks (2 x 2 x 2 Gauss points), the follower pressure on four
+    faces, the updated mesh: the Hencky closed form to 1e-9 in three steps, serial and on 2 ranks."""
+    serial, ranks2 = elastic("triaxial"), elastic("triaxial", mpi=2)
+    assert serial["nq"] == 8 and serial["n"] == 2 * 2 * 3 * 8
+    for r in (serial, ranks2):
+        _triaxial_closed_form_holds(r)
+    assert [x["szz"] for x in serial["rows"]] == pytest.approx([x["szz"] for x in ranks2["rows"]], rel=1e-10)
+
+
+def test_twenty_node_bricks_with_eight_gauss_points():
+    """The original authors' element: 20-node serendipity bricks with 2 x 2 x 2 Gauss points (basix 0.5 has
+    them); the same closed form."""
+    r = elastic("triaxial", "S", 2, 2)
+    assert r["nq"] == 8
+    _triaxial_closed_form_holds(r)
+
+
 @pytest.mark.parametrize("element,nq", [(("CG", 2, 4), 9), (("S", 2, 3), 4)])
 def test_quadratic_elements_with_matching_rules(element, nq):
     r = elastic("biaxial", *element)
@@ -252,3 +278,59 @@ def test_the_same_run_repeats_exactly(tmp_path, cache):
     for col in a:
         if col != "wall_seconds":
             assert np.array_equal(a[col], b[col]), col
+
+
+# -- 3D -------------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_rough_triaxial_3d_runs_and_writes_hexahedral_fields(tmp_path, cache):
+    """demos/triaxial.py on 2 x 2 x 3 bricks of 100-sphere RVEs, 3 steps: every output a user opens, the
+    rough ends (no lateral motion of the platens) making the specimen bulge at mid-height."""
+    out = tmp_path / "tx"
+    log = demo("triaxial.py", out, "--mesh", 2, 2, 3, "--particles", 100, "--steps", 3, "--strain-per-step", 2e-3,
+               "--no-render")
+    assert "2 x 2 x 3 elements, 100-sphere RVEs" in log
+    r = read_csv(out / "response.csv")
+    assert np.allclose(r["axial_strain"], [0, -2e-3, -4e-3, -6e-3], atol=1e-12)
+    assert np.all(r["sxx"] == -1e5) and np.all(r["q"][1:] > 0.5 * r["p"][1:])   # confined; sheared
+    check_one_dataset_per_step(out / "fields.xdmf", "hexahedron", 12, [0.0, 1.0, 2.0, 3.0])
+    ms, _ = fields_as_read(out / "fields.xdmf")
+    x, u = ms["points"], ms["steps"][-1][1]["displacement"]
+    radial = lambda sel: np.abs((x[sel, 0] - 0.025) * u[sel, 0] + (x[sel, 1] - 0.025) * u[sel, 1]).max()  # noqa: E731
+    ends = np.isclose(x[:, 2], 0) | np.isclose(x[:, 2], 0.1)
+    middle = np.isclose(x[:, 2], 0.1 / 3) | np.isclose(x[:, 2], 0.2 / 3)
+    assert radial(ends) < 1e-12 and radial(middle) > 1e-6
+    micro = {p.name for p in (out / "micro").glob("*_micro.json")}
+    assert {"most_sheared_step3_micro.json", "least_sheared_step1_micro.json"} <= micro
+    assert json.load(open(out / "micro" / "most_sheared_step3_micro.json"))["dim"] == 3
+
+
+@pytest.mark.slow
+def test_3d_single_element_matches_pure_dem(tmp_path, cache):
+    """One brick of eight 1000-sphere RVEs between smooth platens against the pure-DEM triaxial test of the
+    same RVE, to the peak (0.35 %) plus 1 % of axial strain: q/p RMS 1.7 %, volumetric strain 0.03 %
+    (measured); floors 2 % and 0.1 %."""
+    from coupling.biaxial import deviations
+    out = tmp_path / "se3"
+    log = demo("single_element.py", out, "--dim", 3, "--steps", 13, "--strain-per-step", 1e-3, "--no-micro")
+    assert "1 x 1 x 1 elements, 1000-sphere RVEs" in log
+    ms, ref = read_csv(out / "response.csv"), read_csv(out / "reference.csv")
+    qp = ref["q"] / ref["p"]
+    assert 0.002 < -ref["axial_strain"][np.argmax(qp)] < 0.005   # the peak, as measured
+    rms, dev_ev = deviations(ms, ref)
+    assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)
+
+
+def test_3d_bad_inputs_exit_2_before_any_yade_process(tmp_path, cache):
+    """--dim other than 2 or 3, a 2D mesh for 3D, a 3D RVE on a 2D problem: exit 2 naming the input."""
+    cases = [(["single_element.py", "--dim", "4"], "--dim"), (["triaxial.py", "--mesh", "2", "2"], "--mesh"),
+             (["single_element.py", "--dim", "3", "--mesh", "1", "1"], "--mesh")]
+    for args, name in cases:
+        p = subprocess.run([PY, str(ROOT / "demos" / args[0]), "--out", str(tmp_path / "o"), *args[1:]],
+                           capture_output=True, text=True, env=ENV, timeout=120)
+        assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), (args, p.stderr)
+    rve3 = tmp_path / "s.xml.bz2"  # a 3D RVE given to the 2D biaxial demo
+    run_py("-m", "yade_rve", "prepare", "--dim", 3, "--particles", 100, "--out", rve3)
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), "--rve", str(rve3)],
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and "3D RVE" in p.stderr and not (tmp_path / "o").exists(), p.stderr

@@ -71,19 +71,23 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
     same(clean, read_csv(tmp_path / "o" / "response.csv"))
 
 
-RESUMABLE = {  # demo -> options of a short run with a checkpoint at step 2
-    "single_element": ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3", "--no-reference",
-                       "--checkpoint-every", "2"],
+RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2
+    "single_element": ("single_element", ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3",
+                                          "--no-reference", "--checkpoint-every", "2"]),
+    # 3D: eight sphere RVEs in one brick
+    "single_element_3d": ("single_element", ["--dim", "3", "--particles", "100", "--steps", "4", "--strain-per-step",
+                                             "2e-3", "--no-reference", "--checkpoint-every", "2"]),
     # stress-controlled reversals: the control state (direction, turning points) must survive the restart
-    "cyclic_simple_shear": ["--single-element", "--amplitude", "1.5e4", "--cycles", "1", "--strain-per-step",
-                            "2e-3", "--no-reference", "--checkpoint-every", "2"],
+    "cyclic_simple_shear": ("cyclic_simple_shear", ["--single-element", "--amplitude", "1.5e4", "--cycles", "1",
+                                                    "--strain-per-step", "2e-3", "--no-reference",
+                                                    "--checkpoint-every", "2"]),
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("demo", sorted(RESUMABLE))
-def test_killed_run_resumes_to_the_same_response(tmp_path, cache, demo):
-    opts = RESUMABLE[demo]
+@pytest.mark.parametrize("case", sorted(RESUMABLE))
+def test_killed_run_resumes_to_the_same_response(tmp_path, cache, case):
+    demo, opts = RESUMABLE[case]
     script = str(ROOT / "demos" / f"{demo}.py")
     whole = subprocess.run([PY, script, "--out", str(tmp_path / "whole"), *opts], env=ENV, capture_output=True,
                            text=True, timeout=900)
@@ -116,6 +120,17 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache, demo):
             assert np.array_equal(a[col], b[col]), col
         for col in ("shear_strain", "vertical_strain", "shear_stress", "normal_stress", "p", "void_ratio"):
             assert np.allclose(a[col], b[col], rtol=1e-3, atol=1e-3 * np.abs(a[col]).max()), col
+        return
+    if case == "single_element_3d":
+        # the same round-off grows faster in the 3D packings (unbalanced force ratio ~0.04 against ~1e-3 in
+        # 2D; measured: below 1e-9 in the first step after the restart, 3e-6 in the strains of the second,
+        # where the Newton iterations then stop at another iterate within the tolerance, rtol 1e-3: sxx,
+        # the side's resultant, 3e-4 apart), so the first resumed step is compared to 1e-7 and the next to
+        # 3 x the Newton tolerance
+        assert len(a["step"]) == 5
+        for col in ("axial_strain", "lateral_strain", "volumetric_strain", "sxx", "szz", "p", "q", "void_ratio"):
+            assert np.allclose(a[col][:4], b[col][:4], rtol=1e-7, atol=1e-12), col
+            assert np.allclose(a[col], b[col], rtol=3e-3, atol=1e-9), col
         return
     same(a, b, skip=("wall_seconds", "correction"))
 
