@@ -161,19 +161,26 @@ def test_fields_xdmf_is_one_dataset_per_step(short_run):
 
 
 @pytest.mark.slow
-def test_batch_backend_matches_persistent(tmp_path, cache):
-    """yade-batch jobs, persistent workers forking their trials (default) and restoring scene strings agree."""
+@pytest.mark.parametrize("dim", [2, 3])
+def test_batch_backend_matches_persistent(tmp_path, cache, dim):
+    """yade-batch jobs, persistent workers forking their trials (default) and restoring scene strings agree
+    (2D discs, two steps; 3D: eight 100-sphere RVEs in one brick, one step, as yade-batch costs about 9 s per
+    iteration there).  Restored 3D scenes continue from a copy that differs at round-off, which the 3D
+    packing amplifies (measured 3e-8 in the second step): 1e-6 for them."""
     runs = {}
+    size = ["--particles", "60", "--steps", "2"] if dim == 2 else ["--dim", "3", "--particles", "100", "--steps", "1",
+                                                                    "--rtol", "1e-2"]
     for name, opts in (("fork", []), ("batch", ["--backend", "batch"]), ("restore", ["--trials", "restore"])):
-        demo("single_element.py", tmp_path / name, "--particles", "60", "--steps", "2", "--strain-per-step",
+        demo("single_element.py", tmp_path / name, *size, "--strain-per-step",
              "2e-3", "--no-reference", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
     a = runs["fork"]
     assert a["iterations"][1:].min() >= 2  # every step restarted its RVEs from the converged states
     for other in ("batch", "restore"):
+        tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
         for col in a:
             if col != "wall_seconds":
-                assert np.allclose(a[col], runs[other][col], rtol=1e-9, atol=1e-12, equal_nan=True), (other, col)
+                assert np.allclose(a[col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), (other, col)
 
 
 @pytest.mark.slow
@@ -334,3 +341,24 @@ def test_3d_bad_inputs_exit_2_before_any_yade_process(tmp_path, cache):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), "--rve", str(rve3)],
                        capture_output=True, text=True, env=ENV, timeout=120)
     assert p.returncode == 2 and "3D RVE" in p.stderr and not (tmp_path / "o").exists(), p.stderr
+
+
+@pytest.mark.slow
+def test_two_ranks_give_the_serial_3d_response(tmp_path, cache):
+    """The rough-ended triaxial test on 2 x 2 x 2 bricks (64 sphere RVEs) partitioned over 2 MPI ranks: the
+    serial response through the first two steps and one hexahedral fields.xdmf with the serial fields."""
+    runs = []
+    for n in (1, 2):
+        demo("triaxial.py", tmp_path / f"r{n}", "--mesh", 2, 2, 2, "--particles", 100, "--steps", 2, "--no-micro",
+             "--checkpoint-every", 2, mpi=n)
+        runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
+    assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 64  # each once
+    (f1, _), (f2, _) = (fields_as_read(tmp_path / f"r{n}" / "fields.xdmf") for n in (1, 2))
+    assert f1["cell_type"] == f2["cell_type"] == "hexahedron" and np.array_equal(f1["points"], f2["points"])
+    for (t1, p1, c1), (t2, p2, c2) in zip(f1["steps"], f2["steps"]):
+        assert t1 == t2 and np.allclose(p1["displacement"], p2["displacement"], rtol=1e-8, atol=1e-15)
+        for name in c1:
+            assert np.allclose(c1[name][0], c2[name][0], rtol=1e-8, atol=1e-12), name
+    a, b = runs
+    for col in ("axial_strain", "volumetric_strain", "szz", "p", "q", "iterations", "void_ratio", "coordination"):
+        assert np.allclose(a[col], b[col], rtol=1e-8, atol=1e-12), col
