@@ -20,6 +20,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                     help="elements in each direction (NX NY in 2D, NX NY NZ in 3D)")
     ap.add_argument("--particles", type=int, default=particles, help="particles per RVE (discs in 2D, spheres in 3D)")
     ap.add_argument("--seed", type=int, default=1, help="packing seed")
+    ap.add_argument("--rve-field", type=int, default=1, metavar="N",
+                    help="N packings (seeds --seed ... --seed + N - 1) spread at random over the Gauss points")
+    ap.add_argument("--rve-field-seed", type=int, default=1, help="seed of the packings' assignment to Gauss points")
     ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
                                                 "preparing one from --particles/--pressure/--seed")
     ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
@@ -146,6 +149,10 @@ def _check(args):
             bad("--rve", f"{args.rve} is a {rve_dim}D RVE ({'discs' if rve_dim == 2 else 'spheres'}); this problem "
                          f"is {args.dim}D")
         args.rve = os.path.abspath(args.rve)
+    if args.rve_field < 1:
+        bad("--rve-field", f"needs at least 1 packing, got {args.rve_field}")
+    if args.rve_field > 1 and args.rve is not None:
+        bad("--rve-field", "prepares its own packings; it cannot be combined with --rve")
     if args.max_cuts < 0:
         bad("--max-cuts", f"must be at least 0, got {args.max_cuts}")
     if args.max_iter < 1:

@@ -20,6 +20,7 @@ from yade_rve.files import atomic_write_text
 from .farms import FarmError, make_farm
 from .newton import NewtonOptions, NonConvergence
 from .outputs import FieldWriter, cell_fields, micro_output, versions, write_response
+from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
 
 
@@ -37,16 +38,23 @@ def run(specimen, args, title):
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
-    rve = args.rve or (prepared_rve(args.particles, args.pressure, args.seed, loose=getattr(args, "loose", False),
-                                    dim=specimen.dim) if comm.rank == 0 else None)
-    rve = comm.bcast(rve, root=0)
+    field = getattr(args, "rve_field", 1)  # packings (seeds --seed, --seed + 1, ...) spread over the Gauss points
+    rves = ([args.rve] if args.rve else [prepared_rve(args.particles, args.pressure, args.seed + i,
+                                                      loose=getattr(args, "loose", False), dim=specimen.dim)
+                                         for i in range(field)]) if comm.rank == 0 else None
+    rves = comm.bcast(rves, root=0)
+    rve = rves[0]
     if comm.rank == 0 and not resume:
-        config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, versions=versions())
+        config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, rve_field=rves,
+                      versions=versions())
         atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
     work = os.path.join(out, "work", f"rank{comm.rank}")
 
     def farm_factory(gps):
-        states = checkpoint.state_files(resume[1], gps) if resume else rve
+        if resume:
+            states = checkpoint.state_files(resume[1], gps)
+        else:
+            states = field_states(gps, rves, args.rve_field_seed) if len(rves) > 1 else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
                          tangent=args.tangent, trials=args.trials, dim=specimen.dim)
 
@@ -80,11 +88,12 @@ def run(specimen, args, title):
     else:
         first, history = 0, []
         acc_dev = solver.acc_dev
-        prepared = json.load(open(rve[: -len(".xml.bz2")] + ".json"))  # micro state of the initial RVEs
+        micro0 = initial_micro(rves, solver.q.gps, getattr(args, "rve_field_seed", 1))
+        mean0 = {k: comm.allreduce(float(micro0[k].sum()), op=MPI.SUM) / n_gp for k in ("void_ratio", "coordination",
+                                                                                        "rotation")}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, correction=0.0,
-                     cuts=0, wall_seconds=0.0, **{k: prepared[k] for k in ("void_ratio", "coordination", "rotation")})]
+                     cuts=0, wall_seconds=0.0, **mean0)]
         specimen.accepted(solver, rows[0], acc_dev)
-        micro0 = {k: np.full(solver.q.n, float(prepared[k])) for k in MICRO_KEYS}
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
     log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
@@ -161,6 +170,15 @@ def run(specimen, args, title):
         pictures(out, log)
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+def initial_micro(rves, gps, seed):
+    """{key: (n,) array} of the initial micro state of the Gauss points ``gps`` (MICRO_KEYS), from the summaries
+    that ``yade_rve prepare`` wrote beside each of the packings ``rves`` (spread by :mod:`coupling.rve_field`)."""
+    from yade_rve.exchange import MICRO_KEYS
+    summaries = [json.load(open(r[: -len(".xml.bz2")] + ".json")) for r in rves]
+    index = assignment(gps, len(rves), seed) if len(rves) > 1 else np.zeros(len(gps), dtype=int)
+    return {k: np.array([float(summaries[i].get(k, 0.0)) for i in index]) for k in MICRO_KEYS}
 
 
 def micro_states(out, k):

@@ -362,3 +362,38 @@ def test_two_ranks_give_the_serial_3d_response(tmp_path, cache):
     a, b = runs
     for col in ("axial_strain", "volumetric_strain", "szz", "p", "q", "iterations", "void_ratio", "coordination"):
         assert np.allclose(a[col], b[col], rtol=1e-8, atol=1e-12), col
+
+
+# -- heterogeneous RVE fields ------------------------------------------------------------------------------
+
+def test_rve_field_assignment_depends_on_the_gauss_point_alone():
+    """The packing of a Gauss point is drawn from (field seed, cell, point): the same for any partition or
+    order of the Gauss points, spread over all packings, and another field seed gives another field."""
+    from coupling.rve_field import assignment, field_states
+    gps = np.array([(c, k) for c in range(50) for k in range(4)])
+    a = assignment(gps, 4, 1)
+    order = np.random.default_rng(0).permutation(len(gps))
+    assert np.array_equal(assignment(gps[order], 4, 1), a[order])
+    assert set(a) == {0, 1, 2, 3} and np.bincount(a).min() > 30
+    assert not np.array_equal(assignment(gps, 4, 2), a)
+    states = field_states(gps[:3], ["a", "b", "c", "d"], 1)
+    assert [states[tuple(g)] for g in gps[:3]] == [["a", "b", "c", "d"][i] for i in a[:3]]
+
+
+@pytest.mark.slow
+def test_rve_field_band_forms_at_the_same_place_on_1_and_2_ranks(tmp_path, cache):
+    """Biaxial compression of 3 x 6 elements with four 60-disc packings spread over the Gauss points, past the
+    peak to 4.8 %: the band (the cells of largest accumulated deviatoric strain) is the same on 1 rank with
+    2 workers and on 2 ranks with 1 worker each."""
+    fields = []
+    opts = ("--mesh", 3, 6, "--particles", 60, "--rve-field", 4, "--steps", 16, "--strain-per-step", 3e-3,
+            "--no-reference", "--no-micro", "--checkpoint-every", 0)
+    for n, workers in ((1, 2), (2, 1)):
+        demo("biaxial.py", tmp_path / f"r{n}", *opts, "--workers", workers, mpi=n)
+        ms, _ = fields_as_read(tmp_path / f"r{n}" / "fields.xdmf")
+        fields.append(ms["steps"][-1][2]["deviatoric_strain"][0])
+    a, b = fields
+    assert a.max() > 2 * np.median(a)                               # localised: a band, not uniform shearing
+    band = lambda d: set(np.argsort(d)[-6:])  # noqa: E731       the six most sheared of 18 cells
+    assert band(a) == band(b), (np.round(a, 4), np.round(b, 4))
+    assert np.corrcoef(a, b)[0, 1] > 0.95
