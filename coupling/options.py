@@ -141,10 +141,11 @@ def _check(args):
         problem = rve_file_problem(args.rve)
         if problem:
             bad("--rve", f"{args.rve}: {problem}")
-        summary = args.rve[: -len(".xml.bz2")] + ".json"
-        if not os.path.exists(summary):
-            bad("--rve", f"{args.rve}: its summary {args.rve[:-8]}.json (written by yade_rve prepare) is missing")
-        rve_dim = json.load(open(summary)).get("dim", 2)
+        from .rve_files import rve_summary
+        try:  # a scene made elsewhere gets its summary computed (yade_rve summary, about a second)
+            rve_dim = rve_summary(args.rve).get("dim", 2)
+        except RuntimeError as e:
+            bad("--rve", f"{args.rve}: YADE could not read it ({str(e).splitlines()[-1]})")
         if rve_dim != args.dim:
             bad("--rve", f"{args.rve} is a {rve_dim}D RVE ({'discs' if rve_dim == 2 else 'spheres'}); this problem "
                          f"is {args.dim}D")

@@ -176,7 +176,8 @@ def initial_micro(rves, gps, seed):
     """{key: (n,) array} of the initial micro state of the Gauss points ``gps`` (MICRO_KEYS), from the summaries
     that ``yade_rve prepare`` wrote beside each of the packings ``rves`` (spread by :mod:`coupling.rve_field`)."""
     from yade_rve.exchange import MICRO_KEYS
-    summaries = [json.load(open(r[: -len(".xml.bz2")] + ".json")) for r in rves]
+    from .rve_files import rve_summary
+    summaries = [rve_summary(r) for r in rves]
     index = assignment(gps, len(rves), seed) if len(rves) > 1 else np.zeros(len(gps), dtype=int)
     return {k: np.array([float(summaries[i].get(k, 0.0)) for i in index]) for k in MICRO_KEYS}
 

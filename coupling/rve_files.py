@@ -47,3 +47,21 @@ def prepared_rve(particles, pressure, seed=1, loose=False, dim=2):
         yade_rve("prepare", "--dim", dim, "--particles", particles, "--pressure", pressure, "--seed", seed,
                  *(["--loose"] if loose else []), "--out", path)
     return path
+
+
+def rve_summary(path):
+    """The summary of the RVE file ``path`` (dimension, particles, stress, micro state): the json that
+    ``yade_rve prepare`` wrote beside it, or, for a scene made elsewhere, one computed once by ``yade_rve
+    summary`` into the cache (keyed by the file's SHA-256; about a second)."""
+    import hashlib
+    import json
+    beside = str(path)[: -len(".xml.bz2")] + ".json"
+    if os.path.exists(beside):
+        return json.load(open(beside))
+    with open(path, "rb") as f:
+        digest = hashlib.sha256(f.read()).hexdigest()
+    cached = os.path.join(cache_dir(), "summaries", digest + ".json")
+    if not os.path.exists(cached):
+        os.makedirs(os.path.dirname(cached), exist_ok=True)
+        yade_rve("summary", "--rve", path, "--out", cached)
+    return json.load(open(cached))

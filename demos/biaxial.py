@@ -16,6 +16,7 @@ from coupling import options  # noqa: E402
 from coupling.biaxial import run_biaxial_with_reference  # noqa: E402
 
 QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)  # on the Pareto front (README)
+QUICK_DEM_RATE = 3e-5  # strain per DEM step: as accurate as 1e-5 on the single element, a third of the DEM work
 # checkpoints by wall time (coupling.checkpoint.Policy): one of 512 RVEs writes 512 .xml.bz2 files (~100 s).
 # DEM rate 3e-5 strain per DEM step (the original authors used 1e-5): as accurate on the single element
 # (README, speed and accuracy) and a third of the DEM work, which brings the paper scale within an hour.
@@ -25,6 +26,7 @@ PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3, dem_strain_rat
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--paper", action="store_true", help="the original authors' scale (512 RVEs)")
+    ap.set_defaults(dem_strain_rate=QUICK_DEM_RATE)
     argv = sys.argv[1:] if argv is None else argv
     if "--paper" in argv:  # the paper's scale as defaults; options given explicitly still win
         ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"],

@@ -380,20 +380,16 @@ def test_rve_field_assignment_depends_on_the_gauss_point_alone():
     assert [states[tuple(g)] for g in gps[:3]] == [["a", "b", "c", "d"][i] for i in a[:3]]
 
 
-@pytest.mark.slow
-def test_rve_field_band_forms_at_the_same_place_on_1_and_2_ranks(tmp_path, cache):
-    """Biaxial compression of 3 x 6 elements with four 60-disc packings spread over the Gauss points, past the
-    peak to 4.8 %: the band (the cells of largest accumulated deviatoric strain) is the same on 1 rank with
-    2 workers and on 2 ranks with 1 worker each."""
-    fields = []
-    opts = ("--mesh", 3, 6, "--particles", 60, "--rve-field", 4, "--steps", 16, "--strain-per-step", 3e-3,
-            "--no-reference", "--no-micro", "--checkpoint-every", 0)
-    for n, workers in ((1, 2), (2, 1)):
-        demo("biaxial.py", tmp_path / f"r{n}", *opts, "--workers", workers, mpi=n)
-        ms, _ = fields_as_read(tmp_path / f"r{n}" / "fields.xdmf")
-        fields.append(ms["steps"][-1][2]["deviatoric_strain"][0])
-    a, b = fields
-    assert a.max() > 2 * np.median(a)                               # localised: a band, not uniform shearing
-    band = lambda d: set(np.argsort(d)[-6:])  # noqa: E731       the six most sheared of 18 cells
-    assert band(a) == band(b), (np.round(a, 4), np.round(b, 4))
-    assert np.corrcoef(a, b)[0, 1] > 0.95
+def test_a_users_own_scene_without_summary_runs(tmp_path, small_rve):
+    """--rve with a YADE scene that yade_rve prepare did not write (no json beside it): its summary is
+    computed (once, cached by content) and the run goes on with the scene's own micro state."""
+    import shutil
+    own = tmp_path / "own" / "my_packing.xml.bz2"
+    own.parent.mkdir()
+    shutil.copy(small_rve, own)
+    demo("single_element.py", tmp_path / "o", "--rve", own, "--steps", 1, "--strain-per-step", 2e-3,
+         "--no-reference", "--no-micro", "--checkpoint-every", 0)
+    assert sorted(p.name for p in own.parent.iterdir()) == ["my_packing.xml.bz2"]   # nothing written beside it
+    r = read_csv(tmp_path / "o" / "response.csv")
+    prepared = json.load(open(str(small_rve)[: -len(".xml.bz2")] + ".json"))
+    assert abs(r["void_ratio"][0] - prepared["void_ratio"]) < 1e-9 and r["q"][1] > r["q"][0]

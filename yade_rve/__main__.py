@@ -61,6 +61,10 @@ def parser():
                                                   "test strain rate)")
     rb.add_argument("--jobs", type=_positive(int), default=2)
     rb.add_argument("--out", required=True, help="output folder (one line_<N>/ per table line)")
+    su = sub.add_parser("summary", help="the summary json of an RVE state (dimension, particles, stress, micro "
+                                        "state) that prepare writes; for a scene made elsewhere")
+    su.add_argument("--rve", required=True, help="RVE state .xml.bz2")
+    su.add_argument("--out", required=True, help="PATH.json")
     mo = sub.add_parser("micro", help="force-chain VTK and contact-normal rose diagram of an RVE state")
     mo.add_argument("--rve", required=True, help="RVE state .xml.bz2")
     mo.add_argument("--out", required=True, help="output folder")
@@ -132,6 +136,15 @@ def main(argv=None):
     if args.cmd == "references":
         return run_references(args)
     check_rve_file(args.rve, binary_ok=args.cmd == "micro")
+    if args.cmd == "summary":
+        from . import homogenise
+        from .deformation import settle_cell_rate
+        from .files import atomic_write_text
+        from .yade_env import O
+        O.load(str(args.rve))
+        settle_cell_rate()  # as an RVE loading it would
+        atomic_write_text(args.out, json.dumps(homogenise.summary(), indent=1))
+        return 0
     os.makedirs(args.out, exist_ok=True)
     if args.cmd == "micro":
         from . import micro_output
