@@ -43,16 +43,35 @@ class Pressure:
     value: float
 
 
+@dataclass
+class TaggedFacets:
+    """A boundary given by its facets (local indices), e.g. a physical group of a mesh file; its vertices are
+    those of the facets."""
+    facets: np.ndarray
+
+
 class Boundaries:
-    """The named boundaries of a mesh: their facets and vertices, dofs and facet measures."""
+    """The named boundaries of a mesh: their facets and vertices, dofs and facet measures.
+
+    ``markers`` {name: marker(x) or TaggedFacets}."""
 
     def __init__(self, msh, markers):
         self.msh = msh
         tdim, fdim = msh.topology.dim, msh.topology.dim - 1
         msh.topology.create_connectivity(fdim, tdim)
         msh.topology.create_connectivity(0, tdim)
-        self.facets = {name: dmesh.locate_entities_boundary(msh, fdim, m) for name, m in markers.items()}
-        self.vertices = {name: dmesh.locate_entities_boundary(msh, 0, m) for name, m in markers.items()}
+        msh.topology.create_connectivity(fdim, 0)
+        f2v = msh.topology.connectivity(fdim, 0)
+        self.facets, self.vertices = {}, {}
+        for name, m in markers.items():
+            if isinstance(m, TaggedFacets):
+                facets = np.unique(np.asarray(m.facets, dtype=np.int32))
+                self.facets[name] = facets
+                self.vertices[name] = np.unique(np.concatenate([f2v.links(f) for f in facets])
+                                                if len(facets) else np.zeros(0, np.int32)).astype(np.int32)
+            else:
+                self.facets[name] = dmesh.locate_entities_boundary(msh, fdim, m)
+                self.vertices[name] = dmesh.locate_entities_boundary(msh, 0, m)
 
     def dofs(self, where, sub):
         """Dofs of (sub)space ``sub`` on boundary ``where`` (a name starting "point:" selects vertices only)."""

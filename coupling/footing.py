@@ -1,0 +1,183 @@
+"""The rigid strip footing (the original authors' ``footing.py``): bearing pressure against settlement.
+
+A half-domain (symmetry at x = 0) of L x H = 0.6 x 0.4 m, y from -H up to the ground surface at 0; a rough
+rigid footing of half-width B = 0.05 m on the surface (x <= B: ux = 0, uy pushed down by
+``settlement_per_step`` each load step); the surcharge (Pa, compression positive) on the rest of the surface
+as a follower pressure; the far side ux = 0; the bottom fixed.  No gravity, as in the authors' scene; the
+RVEs are prepared at the surcharge, so the initial isotropic state is in equilibrium with it.  The mesh: six-node
+triangles (P2, three Gauss points each) made by gmsh from parameters, refined towards the footing, or a
+``.msh`` file with the physical groups ``bottom``, ``right``, ``surface``, ``footing`` and ``left``.
+
+Response: settlement (m, positive down), its ratio to B, and the bearing pressure (Pa, compression positive):
+the footing's vertical reaction over its current width.  :func:`prandtl_bearing` is weightless-soil theory
+for the check: q_ult = q N_q, N_q = exp(pi tan phi) tan^2(pi/4 + phi/2).
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .conditions import Dirichlet, Pressure
+from .specimen import Specimen
+
+FACES = ("bottom", "right", "surface", "footing", "left")
+
+
+def footing_model(gmsh, half_width, length, depth, size_footing, size_far):
+    """Build the half-domain in the gmsh model (rank 0): six-node triangles, physical groups FACES + soil."""
+    geo = gmsh.model.geo
+    pts = [geo.addPoint(0, -depth, 0), geo.addPoint(length, -depth, 0), geo.addPoint(length, 0, 0),
+           geo.addPoint(half_width, 0, 0), geo.addPoint(0, 0, 0)]
+    lines = [geo.addLine(pts[i], pts[(i + 1) % 5]) for i in range(5)]  # bottom, right, surface, footing, left
+    surface = geo.addPlaneSurface([geo.addCurveLoop(lines)])
+    geo.synchronize()
+    for name, line in zip(FACES, lines):
+        gmsh.model.setPhysicalName(1, gmsh.model.addPhysicalGroup(1, [line]), name)
+    gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, [surface]), "soil")
+    dist = gmsh.model.mesh.field.add("Distance")
+    gmsh.model.mesh.field.setNumbers(dist, "CurvesList", [lines[3]])
+    gmsh.model.mesh.field.setNumber(dist, "NumPointsPerCurve", 50)
+    grade = gmsh.model.mesh.field.add("Threshold")
+    gmsh.model.mesh.field.setNumber(grade, "InField", dist)
+    gmsh.model.mesh.field.setNumber(grade, "SizeMin", size_footing)
+    gmsh.model.mesh.field.setNumber(grade, "SizeMax", size_far)
+    gmsh.model.mesh.field.setNumber(grade, "DistMin", half_width)
+    gmsh.model.mesh.field.setNumber(grade, "DistMax", 0.6 * length)
+    gmsh.model.mesh.field.setAsBackgroundMesh(grade)
+    for opt in ("Mesh.MeshSizeExtendFromBoundary", "Mesh.MeshSizeFromPoints", "Mesh.MeshSizeFromCurvature"):
+        gmsh.option.setNumber(opt, 0)
+    gmsh.model.mesh.generate(2)
+    gmsh.model.mesh.setOrder(2)
+
+
+@dataclass
+class FootingSpecimen(Specimen):
+    half_width: float = 0.05
+    length: float = 0.6
+    depth: float = 0.4
+    surcharge: float = 2.0e4
+    settlement_per_step: float = 2.5e-4
+    size_footing: float = 0.025   # m, element size at the footing
+    size_far: float = 0.15        # m, far from it
+    mesh_file: str = None
+    element = ("CG", 2)
+    qdegree = 2
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def mesh(self, comm):
+        """The mesh (built or read once; MeshError from :mod:`coupling.mesh_files` if it cannot be used)."""
+        if "mesh" not in self._cache:
+            from . import mesh_files
+            if self.mesh_file:
+                msh, faces = mesh_files.read_msh(self.mesh_file, comm, 2, FACES)
+            else:
+                import gmsh
+                gmsh.initialize()
+                try:
+                    gmsh.option.setNumber("General.Terminal", 0)
+                    if comm.rank == 0:
+                        footing_model(gmsh, self.half_width, self.length, self.depth, self.size_footing,
+                                      self.size_far)
+                    msh, faces = mesh_files.model_mesh(gmsh, comm, 2, FACES)
+                finally:
+                    gmsh.finalize()
+            self._cache.update(mesh=msh, faces=faces)
+        return self._cache["mesh"]
+
+    def boundaries(self):
+        return dict(self._cache["faces"])
+
+    @property
+    def mesh_label(self):
+        """How many cells, for the progress log (once the mesh is made)."""
+        msh = self._cache.get("mesh")
+        if msh is None:
+            return None
+        n = msh.comm.allreduce(msh.topology.index_map(2).size_local)
+        return f"{n} six-node triangle" if msh.geometry.cmap.degree == 2 else f"{n} triangle"
+
+    def dirichlet(self):
+        return [Dirichlet("left", 0, 0.0), Dirichlet("right", 0, 0.0), Dirichlet("bottom", 0, 0.0),
+                Dirichlet("bottom", 1, 0.0), Dirichlet("footing", 0, 0.0),
+                Dirichlet("footing", 1, -self.settlement_per_step)]
+
+    def loads(self):
+        return [Pressure("surface", self.surcharge)]
+
+    def response(self, solver):
+        """Settlement (m, down positive) and bearing pressure (Pa) of the converged state."""
+        if "push" not in self._cache:  # the footing's vertical dofs: their reaction is the residual's work on it
+            from dolfinx import fem
+            push = fem.Function(solver.V)
+            push.x.array[solver.boundaries.dofs("footing", solver.V.sub(1))] = 1.0
+            self._cache["push"] = push
+        settlement = -solver.boundary_mean("footing", 1)
+        width = solver.boundary_length("footing")
+        # the residual (internal minus external force) at the footing's nodes: its edge node, shared with the
+        # surface, carries a share of the surcharge, which the internal force alone would count as bearing
+        bearing = -solver.virtual_work(self._cache["push"]) / width
+        return dict(settlement=settlement, settlement_ratio=settlement / self.half_width, bearing_pressure=bearing,
+                    bearing_ratio=bearing / self.surcharge, footing_width=width,
+                    horizontal_force=solver.boundary_force("footing", 0))
+
+    def summary(self, row):
+        return (f"settlement {1000 * row['settlement']:.2f} mm, bearing pressure {row['bearing_pressure'] / 1e3:.1f} kPa "
+                f"({row['bearing_ratio']:.2f} x the surcharge)")
+
+
+def prandtl_bearing(phi, surcharge):
+    """Weightless-soil bearing capacity (Pa) of a strip footing with the surcharge beside it: q N_q."""
+    nq = math.exp(math.pi * math.tan(phi)) * math.tan(math.pi / 4 + phi / 2) ** 2
+    return surcharge * nq
+
+
+def friction_angle(ref):
+    """Peak and last (near critical state) friction angles (rad) of a pure-DEM biaxial test's columns:
+    sin phi = (s1 - s3) / (s1 + s3) = q / (2 p) with the 2D p = (s1 + s3) / 2 and q = s1 - s3."""
+    ratio = np.asarray(ref["q"]) / np.asarray(ref["p"]) / 2
+    return float(np.arcsin(min(ratio.max(), 0.999))), float(np.arcsin(min(np.mean(ratio[-10:]), 0.999)))
+
+
+def footing_report(args, spec):
+    """Rank 0: the RVE's pure-DEM biaxial test at the surcharge, its friction angles, Prandtl's bearing
+    capacities, against the peak bearing pressure; writes reference.csv, bearing.json and response.png."""
+    import json
+    import os
+    import shutil
+    from mpi4py import MPI
+    from yade_rve.files import atomic_write_text, read_csv, save_figure
+    from .rve_files import prepared_rve, yade_rve
+    if MPI.COMM_WORLD.rank != 0:
+        return None
+    out = os.path.abspath(args.out)
+    ms = read_csv(os.path.join(out, "response.csv"))
+    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed)
+    ref_dir = os.path.join(out, "work", "reference")
+    yade_rve("reference", "--rve", rve, "--test", "biaxial", "--pressure", args.pressure, "--axial-strain", 0.08,
+             "--strain-per-step", args.dem_strain_rate, "--out", ref_dir, log=os.path.join(out, "logs", "reference.log"))
+    shutil.copyfile(os.path.join(ref_dir, "response.csv"), os.path.join(out, "reference.csv"))
+    phi_peak, phi_cv = friction_angle(read_csv(os.path.join(out, "reference.csv")))
+    result = dict(phi_peak_deg=math.degrees(phi_peak), phi_last_deg=math.degrees(phi_cv),
+                  prandtl_peak=prandtl_bearing(phi_peak, spec.surcharge), prandtl_last=prandtl_bearing(phi_cv, spec.surcharge),
+                  bearing_max=float(np.max(ms["bearing_pressure"])),
+                  settlement_at_max=float(ms["settlement"][int(np.argmax(ms["bearing_pressure"]))]))
+    atomic_write_text(os.path.join(out, "bearing.json"), json.dumps(result, indent=1))
+    print(f"footing: largest bearing pressure {result['bearing_max'] / 1e3:.1f} kPa at {1000 * result['settlement_at_max']:.1f} mm; "
+          f"Prandtl (weightless, q N_q) with the RVE's friction angle {result['phi_peak_deg']:.1f} deg (peak): "
+          f"{result['prandtl_peak'] / 1e3:.0f} kPa, with {result['phi_last_deg']:.1f} deg (last): "
+          f"{result['prandtl_last'] / 1e3:.0f} kPa")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(1000 * ms["settlement"], ms["bearing_pressure"] / 1e3, "o-", ms=3, label="multiscale FEM x DEM")
+    for key, style in (("prandtl_peak", "--"), ("prandtl_last", ":")):
+        ax.axhline(result[key] / 1e3, ls=style, color="k", lw=1,
+                   label=f"Prandtl q N_q, phi = {result['phi_peak_deg' if key == 'prandtl_peak' else 'phi_last_deg']:.1f} deg")
+    ax.set_xlabel("settlement (mm)")
+    ax.set_ylabel("bearing pressure (kPa)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"strip footing, B = {2 * spec.half_width:.2f} m, surcharge {spec.surcharge / 1e3:.0f} kPa")
+    save_figure(fig, os.path.join(out, "response.png"))
+    return result

@@ -1,0 +1,62 @@
+"""A rigid rough strip footing on dense sand (the original authors' footing.py): bearing pressure against
+settlement, and the failure mechanism.
+
+Steps: make the half-domain's mesh with gmsh (six-node triangles refined towards the footing) or read
+``--mesh-file``; prepare the RVE at the surcharge (``--pressure``, 20 kPa); push the footing down
+``--settlement-per-step`` each step with the surcharge beside it; write response.csv (settlement, bearing
+pressure), fields.xdmf (the mechanism: accumulated deviatoric strain, void ratio, rotation), then the RVE's
+pure-DEM biaxial test and Prandtl's bearing capacity with its friction angle (bearing.json, response.png).
+``--paper``: the authors' mesh size (about 2500 triangles: 7500 RVEs) and 58 steps of 0.25 mm.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import argparse  # noqa: E402
+
+from mpi4py import MPI  # noqa: E402
+
+from coupling import options, run  # noqa: E402
+from coupling.footing import FootingSpecimen, footing_report  # noqa: E402
+from coupling.mesh_files import MeshError  # noqa: E402
+
+QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
+QUICK_SIZES = (0.025, 0.15)   # m: element size at the footing and far from it
+PAPER_SIZES = (0.004, 0.02)   # about 2500 triangles, as the authors' footing.msh
+
+
+def main(argv=None):
+    ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
+    ap.add_argument("--settlement-per-step", type=float, default=5e-4, help="footing displacement per step, m")
+    ap.add_argument("--mesh-size", type=float, nargs=2, default=None, metavar=("AT_FOOTING", "FAR"),
+                    help=f"gmsh element sizes, m (default {QUICK_SIZES[0]} {QUICK_SIZES[1]})")
+    ap.add_argument("--mesh-file", default=None, help="a Gmsh .msh instead (physical groups bottom, right, "
+                                                      "surface, footing, left)")
+    ap.add_argument("--paper", action="store_true", help="the authors' mesh size and 58 steps of 0.25 mm")
+    ap.set_defaults(pressure=2e4, dem_strain_rate=3e-5)
+    argv = sys.argv[1:] if argv is None else argv
+    if "--paper" in argv:
+        ap.set_defaults(mesh_size=list(PAPER_SIZES), steps=58, settlement_per_step=2.5e-4, particles=400,
+                        rtol=1e-2)
+    args = ap.parse_args(argv)
+    args.mesh = [1, 1]  # the mesh comes from gmsh (--mesh-size, --mesh-file)
+    options.validate(args)
+    if not 0 < args.settlement_per_step < 0.01:
+        options.bad_option("--settlement-per-step", f"must be between 0 and 0.01 m, got {args.settlement_per_step}")
+    sizes = args.mesh_size or QUICK_SIZES
+    if min(sizes) <= 0:
+        options.bad_option("--mesh-size", f"must be positive, got {sizes}")
+    spec = FootingSpecimen(surcharge=args.pressure, settlement_per_step=args.settlement_per_step,
+                           size_footing=sizes[0], size_far=sizes[1], mesh_file=args.mesh_file)
+    try:
+        spec.mesh(MPI.COMM_WORLD)  # made or read, and checked, before any YADE process starts
+    except MeshError as e:
+        options.bad_option("--mesh-file" if args.mesh_file else "--mesh-size", str(e))
+    run.run(spec, args, "strip footing")
+    if not args.no_reference:
+        footing_report(args, spec)
+
+
+if __name__ == "__main__":
+    main()
