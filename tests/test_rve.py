@@ -10,12 +10,16 @@ from conftest import PY, ROOT, run_py
 from yade_rve.exchange import MICRO_KEYS
 
 
-@pytest.fixture(scope="module")
-def checks(tmp_path_factory):
-    work = tmp_path_factory.mktemp("rve")
-    out = run_py(ROOT / "tests" / "yade_checks.py", str(work), timeout=600)
+def measured(script, work):
+    """The RESULT json of a YADE-side measurement script run in ``work``, and ``work``."""
+    out = run_py(ROOT / "tests" / script, str(work), timeout=600)
     line = [l for l in out.splitlines() if l.startswith("RESULT ")][-1]
     return json.loads(line[7:]), work
+
+
+@pytest.fixture(scope="module")
+def checks(tmp_path_factory):
+    return measured("yade_checks.py", tmp_path_factory.mktemp("rve"))
 
 
 def test_prepared_packing_is_isotropic_at_target(checks):
@@ -163,10 +167,7 @@ def test_references_through_yade_batch_report_failed_jobs(tmp_path):
 
 @pytest.fixture(scope="module")
 def checks_3d(tmp_path_factory):
-    work = tmp_path_factory.mktemp("rve3d")
-    out = run_py(ROOT / "tests" / "yade_checks_3d.py", str(work), timeout=600)
-    line = [l for l in out.splitlines() if l.startswith("RESULT ")][-1]
-    return json.loads(line[7:]), work
+    return measured("yade_checks_3d.py", tmp_path_factory.mktemp("rve3d"))
 
 
 def test_3d_packing_is_isotropic_at_target(checks_3d):

@@ -98,9 +98,10 @@ class MixedControl:
     def row_3d(self):
         s, _ = homogenise.stress_and_tangent(3)
         f = self.gradient()
+        p, q = p_q_3d(s)
         return dict(axial_strain=f[2, 2] - 1, lateral_strain=0.5 * (f[0, 0] + f[1, 1]) - 1,
                     volumetric_strain=np.linalg.det(f) - 1, **dict(zip(("sxx", "syy", "szz", "syz", "sxz", "sxy"), s)),
-                    p=float(p_q_3d(s)[0]), q=float(p_q_3d(s)[1]), void_ratio=homogenise.void_ratio(3),
+                    p=float(p), q=float(q), void_ratio=homogenise.void_ratio(3),
                     dem_steps=self.steps)
 
     def row(self):
