@@ -20,7 +20,7 @@ from mpi4py import MPI
 from yade_rve.files import read_csv, save_figure
 
 from .conditions import Dirichlet, Pressure
-from .rve_files import prepared_rve, yade_rve
+from .rve_files import rve_of, yade_rve
 from .specimen import RectangleSpecimen, rectangle_edges
 
 
@@ -84,7 +84,7 @@ def against_reference(args, title, test="biaxial"):
     out = os.path.abspath(args.out)
     ms = read_csv(os.path.join(out, "response.csv"))
     strain = abs(ms["axial_strain"][-1])
-    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed, dim=3 if test == "triaxial" else 2)
+    rve = rve_of(args, dim=3 if test == "triaxial" else 2)
     ref_dir = os.path.join(out, "work", "reference")
     yade_rve("reference", "--rve", rve, "--test", test, "--pressure", args.pressure, "--axial-strain",
              strain, "--strain-per-step", args.dem_strain_rate, "--out", ref_dir,

@@ -131,32 +131,19 @@ def prandtl_bearing(phi, surcharge):
     return surcharge * nq
 
 
-def friction_angle(ref):
-    """Peak and last (near critical state) friction angles (rad) of a pure-DEM biaxial test's columns:
-    sin phi = (s1 - s3) / (s1 + s3) = q / (2 p) with the 2D p = (s1 + s3) / 2 and q = s1 - s3."""
-    ratio = np.asarray(ref["q"]) / np.asarray(ref["p"]) / 2
-    return float(np.arcsin(min(ratio.max(), 0.999))), float(np.arcsin(min(np.mean(ratio[-10:]), 0.999)))
-
-
 def footing_report(args, spec):
     """Rank 0: the RVE's pure-DEM biaxial test at the surcharge, its friction angles, Prandtl's bearing
     capacities, against the peak bearing pressure; writes reference.csv, bearing.json and response.png."""
     import json
     import os
-    import shutil
     from mpi4py import MPI
     from yade_rve.files import atomic_write_text, read_csv, save_figure
-    from .rve_files import prepared_rve, yade_rve
+    from .strength import rve_friction_angles
     if MPI.COMM_WORLD.rank != 0:
         return None
     out = os.path.abspath(args.out)
     ms = read_csv(os.path.join(out, "response.csv"))
-    rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed)
-    ref_dir = os.path.join(out, "work", "reference")
-    yade_rve("reference", "--rve", rve, "--test", "biaxial", "--pressure", args.pressure, "--axial-strain", 0.08,
-             "--strain-per-step", args.dem_strain_rate, "--out", ref_dir, log=os.path.join(out, "logs", "reference.log"))
-    shutil.copyfile(os.path.join(ref_dir, "response.csv"), os.path.join(out, "reference.csv"))
-    phi_peak, phi_cv = friction_angle(read_csv(os.path.join(out, "reference.csv")))
+    phi_peak, phi_cv = rve_friction_angles(args)
     result = dict(phi_peak_deg=math.degrees(phi_peak), phi_last_deg=math.degrees(phi_cv),
                   prandtl_peak=prandtl_bearing(phi_peak, spec.surcharge), prandtl_last=prandtl_bearing(phi_cv, spec.surcharge),
                   bearing_max=float(np.max(ms["bearing_pressure"])),

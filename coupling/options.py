@@ -25,6 +25,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--rve-field-seed", type=int, default=1, help="seed of the packings' assignment to Gauss points")
     ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
                                                 "preparing one from --particles/--pressure/--seed")
+    ap.add_argument("--material", default=None, metavar="FILE.json",
+                    help="the prepared RVEs' material parameters and contact law (JSON; the names and defaults: "
+                         "python -m yade_rve parameters)")
     ap.add_argument("--pressure", type=float, default=1e5, help="confining pressure, Pa")
     ap.add_argument("--steps", type=int, default=steps, help="load steps")
     if strain is not None:  # (the cavity demo's increments come from --inflation / --steps instead)
@@ -150,6 +153,15 @@ def _check(args):
             bad("--rve", f"{args.rve} is a {rve_dim}D RVE ({'discs' if rve_dim == 2 else 'spheres'}); this problem "
                          f"is {args.dim}D")
         args.rve = os.path.abspath(args.rve)
+    if args.material is not None:
+        if args.rve is not None:
+            bad("--material", "describes the RVEs to prepare; it cannot be combined with --rve (a prepared RVE)")
+        from yade_rve.materials import read
+        try:
+            args.material_parameters = read(args.material)
+        except ValueError as e:
+            bad("--material", str(e).split(": ", 1)[1])
+        args.material = os.path.abspath(args.material)
     if args.rve_field < 1:
         bad("--rve-field", f"needs at least 1 packing, got {args.rve_field}")
     if args.rve_field > 1 and args.rve is not None:

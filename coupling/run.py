@@ -27,7 +27,7 @@ from .solver import MultiscaleSolver
 def run(specimen, args, title):
     """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows."""
     from . import checkpoint
-    from .rve_files import prepared_rve
+    from .rve_files import rve_of
     from yade_rve.exchange import MICRO_KEYS
     comm = MPI.COMM_WORLD
     out = os.path.abspath(args.out)
@@ -39,9 +39,8 @@ def run(specimen, args, title):
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)
     field = getattr(args, "rve_field", 1)  # packings (seeds --seed, --seed + 1, ...) spread over the Gauss points
-    rves = ([args.rve] if args.rve else [prepared_rve(args.particles, args.pressure, args.seed + i,
-                                                      loose=getattr(args, "loose", False), dim=specimen.dim)
-                                         for i in range(field)]) if comm.rank == 0 else None
+    rves = ([rve_of(args, specimen.dim, getattr(args, "loose", False), i) for i in range(field)]
+            if comm.rank == 0 else None)
     rves = comm.bcast(rves, root=0)
     rve = rves[0]
     if comm.rank == 0 and not resume:

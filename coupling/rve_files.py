@@ -3,16 +3,15 @@
 The coupling never imports YADE: it calls ``python -m yade_rve ...`` with
 Debian's interpreter (the one running dolfinx) and reads the files it writes.
 """
+import json
 import os
 import subprocess
 import sys
 
-from yade_rve.files import fast_copy_path
+from yade_rve.files import atomic_write_text, fast_copy_path
+from yade_rve.materials import cache_key, complete
 
 from .farms import ROOT, worker_env
-
-
-RECIPE = 3  # bump when the preparation recipe in yade_rve.packing changes
 
 
 def cache_dir():
@@ -35,18 +34,33 @@ def yade_rve(*args, log=None):
     return proc.stdout
 
 
-def prepared_rve(particles, pressure, seed=1, loose=False, dim=2):
+def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None):
     """Path of a prepared RVE with these parameters, preparing it once into the cache.
 
-    Preparing also writes the file's fast-loading copy (``.scene``, see ``yade_rve.scenes.scene_string``);
-    a cache entry without one is prepared again (a seed always gives the same file).  ``dim`` 2: discs,
-    3: spheres."""
+    ``material``: a dict of yade_rve.materials parameters (default: Guo & Zhao's).  The cache entry is
+    named by every input of the preparation and by the recipe's source (``yade_rve.materials.cache_key``),
+    so a changed parameter or an edited recipe prepares a new RVE.  Preparing also writes the file's
+    fast-loading copy (``.scene``, see ``yade_rve.scenes.scene_string``); an entry without one is prepared
+    again (a seed always gives the same file).  ``dim`` 2: discs, 3: spheres."""
+    material = complete(material)
     kind = ("loose" if loose else "dense") + ("_3d" if dim == 3 else "")
-    path = os.path.join(cache_dir(), f"rve_v{RECIPE}_{kind}_n{particles}_p{pressure:g}_s{seed}.xml.bz2")
+    key = cache_key(particles, pressure, seed, loose, dim, material)
+    path = os.path.join(cache_dir(), f"rve_{kind}_n{particles}_p{pressure:g}_s{seed}_{key}.xml.bz2")
     if not (os.path.exists(path) and os.path.exists(fast_copy_path(path))):
+        spec = path[: -len(".xml.bz2")] + ".material.json"
+        atomic_write_text(spec, json.dumps(material, indent=1))
         yade_rve("prepare", "--dim", dim, "--particles", particles, "--pressure", pressure, "--seed", seed,
-                 *(["--loose"] if loose else []), "--out", path)
+                 *(["--loose"] if loose else []), "--material", spec, "--out", path)
     return path
+
+
+def rve_of(args, dim, loose=False, seed_offset=0):
+    """The RVE a demo's options name: ``--rve``, or the one prepared from --particles, --pressure,
+    --seed (+ ``seed_offset``) and --material."""
+    if args.rve and not seed_offset:
+        return args.rve
+    return prepared_rve(args.particles, args.pressure, args.seed + seed_offset, loose=loose, dim=dim,
+                        material=getattr(args, "material_parameters", None))
 
 
 def rve_summary(path):
@@ -54,7 +68,6 @@ def rve_summary(path):
     ``yade_rve prepare`` wrote beside it, or, for a scene made elsewhere, one computed once by ``yade_rve
     summary`` into the cache (keyed by the file's SHA-256; about a second)."""
     import hashlib
-    import json
     beside = str(path)[: -len(".xml.bz2")] + ".json"
     if os.path.exists(beside):
         return json.load(open(beside))

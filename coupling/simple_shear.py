@@ -36,7 +36,7 @@ from mpi4py import MPI
 
 from yade_rve.files import read_csv, save_figure
 
-from .rve_files import prepared_rve, yade_rve
+from .rve_files import rve_of, yade_rve
 from .conditions import Dirichlet, Platen, Pressure
 from .specimen import RectangleSpecimen, rectangle_edges
 
@@ -218,7 +218,7 @@ def cyclic_report(args, spec, title, reference=False):
     ms = read_csv(os.path.join(out, "response.csv"))
     ref, dev = None, None
     if reference and not args.no_reference:
-        rve = args.rve or prepared_rve(args.particles, args.pressure, args.seed, loose=True)
+        rve = rve_of(args, dim=2, loose=True)
         ref_dir = os.path.join(out, "work", "reference")
         control = (["--constant-volume", "--amplitude", spec.amplitude] if spec.constant_volume
                    else ["--amplitude", spec.amplitude])

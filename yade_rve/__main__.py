@@ -41,7 +41,10 @@ def parser():
     pr.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, compression")
     pr.add_argument("--seed", type=int, default=1)
     pr.add_argument("--loose", action="store_true", help="compact with friction (loose packing)")
+    pr.add_argument("--material", default=None, metavar="FILE.json",
+                    help="material parameters and contact law (see: python -m yade_rve parameters)")
     pr.add_argument("--out", required=True, help="PATH.xml.bz2")
+    sub.add_parser("parameters", help="list the material parameters --material takes, with defaults and units")
     rf = sub.add_parser("reference", help="pure-DEM test on one RVE")
     rf.add_argument("--rve", required=True, help="prepared RVE .xml.bz2")
     rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial"],
@@ -116,20 +119,39 @@ def run_references(args):
     return 0
 
 
+def _bad(message):
+    """Print ``error: MESSAGE`` and return exit code 2 (bad input, found before YADE starts)."""
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None):
     args = parser().parse_args(argv)
     if args.cmd == "worker":
         from . import worker
         return worker.serve(args.trials)
+    if args.cmd == "parameters":
+        from . import materials
+        print("\n".join(materials.table()))
+        return 0
     if args.cmd == "prepare":
+        from . import materials
+        try:
+            material = materials.read(args.material) if args.material else materials.defaults()
+        except ValueError as e:
+            return _bad(str(e))
         if not args.out.endswith(".xml.bz2"):
-            sys.exit(f"error: --out {args.out}: must end with .xml.bz2")
+            return _bad(f"--out {args.out}: must end with .xml.bz2")
+        summary_json = os.path.abspath(args.out[: -len(".xml.bz2")] + ".json")
+        if args.material and os.path.abspath(args.material) == summary_json:
+            return _bad(f"--material {args.material}: prepare writes the RVE's summary there; name the material "
+                        "file differently")
         d = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(d) or not os.access(d, os.W_OK):
-            sys.exit(f"error: --out {args.out}: folder {d} is missing or not writable")
+            return _bad(f"--out {args.out}: folder {d} is missing or not writable")
         from . import packing
         n = args.particles or DEFAULT_PARTICLES[args.dim]
-        s = packing.prepare(args.out, n, args.pressure, args.seed, args.loose, dim=args.dim)
+        s = packing.prepare(args.out, n, args.pressure, args.seed, args.loose, dim=args.dim, material=material)
         print(json.dumps({k: v for k, v in s.items() if k in ("dim", "particles", "void_ratio", "coordination")
                           or k.startswith("stress_")}))
         return 0
