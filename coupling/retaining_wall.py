@@ -1,0 +1,147 @@
+"""The smooth rigid retaining wall (the original authors' ``retainingSmooth.py``): earth pressure against the
+wall's displacement, active and passive.
+
+A backfill of B x H = 0.4 x 0.2 m (x from 0 to B, y from 0 up to the surface at H); the wall is the right side
+above the base (x = B, y >= H - wall_height; 0.17 m); the base below it, the left side and the bottom are fixed;
+the wall is smooth (ux prescribed, uy free) and moved ``wall_per_step`` each step, away from the soil (+x,
+active) or towards it (-x, passive); the surcharge (Pa, compression positive) on the surface as a follower
+pressure; no gravity, as in the authors' scene.  The RVEs are prepared at the surcharge, so the initial
+isotropic state is in equilibrium with it (earth-pressure coefficient 1 at rest).  The mesh: NX x NY
+eight-node serendipity quadrilaterals with 2 x 2 Gauss points (the authors' elements), its rows graded so that
+one lies at the wall's foot.
+
+Response: the wall's displacement (m, positive away from the soil), its ratio to the wall height, the mean
+earth pressure on the wall (Pa, compression positive: the wall's horizontal reaction over its current length)
+and the coefficient K = earth pressure / surcharge.  Rankine (weightless backfill with a uniform surcharge):
+K_a = (1 - sin phi) / (1 + sin phi), K_p = 1 / K_a (:func:`rankine`).
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .conditions import Dirichlet, Pressure
+from .specimen import Specimen, rectangle_mesh
+
+MODES = ("active", "passive")
+
+
+def rankine(phi):
+    """Rankine's active and passive earth-pressure coefficients (K_a, K_p) for the friction angle ``phi``
+    (rad), a smooth vertical wall and a horizontal surface."""
+    ka = (1 - math.sin(phi)) / (1 + math.sin(phi))
+    return ka, 1 / ka
+
+
+def graded_rows(y, height, base_height, ny):
+    """Node heights y (m) of a uniform row spacing remapped so that a row lies at ``base_height``: ``nb`` rows
+    below it (nb = ny base_height / height, rounded, at least 1) and ny - nb above."""
+    nb = min(max(1, int(round(ny * base_height / height))), ny - 1)
+    s = y / height * ny  # row index, fractional between rows
+    return np.where(s <= nb, s / nb * base_height, base_height + (s - nb) / (ny - nb) * (height - base_height))
+
+
+@dataclass
+class RetainingWallSpecimen(Specimen):
+    width: float = 0.4
+    height: float = 0.2
+    wall_height: float = 0.17
+    nx: int = 40
+    ny: int = 20
+    surcharge: float = 2.0e4
+    wall_per_step: float = 1.7e-4   # m, magnitude
+    mode: str = "active"
+    element = ("S", 2)
+    qdegree = 2
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def base_height(self):
+        return self.height - self.wall_height
+
+    def mesh(self, comm):
+        if "mesh" not in self._cache:
+            msh = rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
+            x = msh.geometry.x
+            x[:, 1] = graded_rows(x[:, 1], self.height, self.base_height, self.ny)
+            self._cache["mesh"] = msh
+        return self._cache["mesh"]
+
+    @property
+    def mesh_label(self):
+        return f"{self.nx} x {self.ny} eight-node"
+
+    def boundaries(self):
+        w, h, yb = self.width, self.height, self.base_height
+        tol = 1e-9 * w
+        return {"left": lambda x: np.isclose(x[0], 0.0, atol=tol), "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol),
+                "surface": lambda x: np.isclose(x[1], h, atol=tol),
+                "base": lambda x: np.isclose(x[0], w, atol=tol) & (x[1] < yb - tol),
+                "wall": lambda x: np.isclose(x[0], w, atol=tol) & (x[1] > yb - tol)}
+
+    def dirichlet(self):
+        sign = 1.0 if self.mode == "active" else -1.0
+        return [Dirichlet("left", 0, 0.0), Dirichlet("left", 1, 0.0), Dirichlet("bottom", 0, 0.0),
+                Dirichlet("bottom", 1, 0.0), Dirichlet("base", 0, 0.0), Dirichlet("base", 1, 0.0),
+                Dirichlet("wall", 0, sign * self.wall_per_step)]
+
+    def loads(self):
+        return [Pressure("surface", self.surcharge)]
+
+    def response(self, solver):
+        """Wall displacement (m, away from the soil positive), earth pressure (Pa) and K of the converged
+        state."""
+        if "push" not in self._cache:  # the wall's horizontal dofs: their reaction is the residual's work on them
+            from dolfinx import fem
+            push = fem.Function(solver.V)
+            push.x.array[solver.boundaries.dofs("wall", solver.V.sub(0))] = 1.0
+            self._cache["push"] = push
+        disp = solver.boundary_mean("wall", 0) - self.width
+        length = solver.boundary_length("wall")
+        pressure = -solver.virtual_work(self._cache["push"]) / length
+        return dict(wall_displacement=disp, displacement_ratio=disp / self.wall_height, earth_pressure=pressure,
+                    earth_pressure_coefficient=pressure / self.surcharge, wall_length=length,
+                    wall_shear_force=solver.boundary_force("wall", 1))
+
+    def summary(self, row):
+        return (f"wall displacement {1000 * row['wall_displacement']:+.2f} mm, earth pressure "
+                f"{row['earth_pressure'] / 1e3:.1f} kPa (K = {row['earth_pressure_coefficient']:.3f})")
+
+
+def wall_report(out, runs, spec, phi_peak, phi_last):
+    """Rank 0: K against wall displacement for the finished ``runs`` ({mode: response columns}) with
+    Rankine's K_a and K_p at the RVE's peak and last friction angles; returns the comparison (written as
+    earth_pressure.json and response.png in ``out``)."""
+    import json
+    import os
+    from yade_rve.files import atomic_write_text, save_figure
+    result = dict(phi_peak_deg=math.degrees(phi_peak), phi_last_deg=math.degrees(phi_last),
+                  rankine_peak=dict(zip(("Ka", "Kp"), rankine(phi_peak))),
+                  rankine_last=dict(zip(("Ka", "Kp"), rankine(phi_last))),
+                  K_at_rest=float(next(iter(runs.values()))["earth_pressure_coefficient"][0]),
+                  jaky_K0=1 - math.sin(phi_peak))
+    for mode, ms in runs.items():
+        k = ms["earth_pressure_coefficient"]
+        result[mode] = dict(K_min=float(np.min(k)), K_max=float(np.max(k)), K_last=float(k[-1]),
+                            displacement_last=float(ms["wall_displacement"][-1]))
+    atomic_write_text(os.path.join(out, "earth_pressure.json"), json.dumps(result, indent=1))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for mode, ms in runs.items():
+        ax.plot(100 * ms["displacement_ratio"], ms["earth_pressure_coefficient"], "o-", ms=3,
+                label=f"multiscale, {mode}")
+    for key, style, phi in (("rankine_peak", "--", result["phi_peak_deg"]), ("rankine_last", ":", result["phi_last_deg"])):
+        for which in ("Ka", "Kp"):
+            if (which == "Ka" and "active" in runs) or (which == "Kp" and "passive" in runs):
+                ax.axhline(result[key][which], ls=style, color="k", lw=1,
+                           label=f"Rankine {which}, phi = {phi:.1f} deg")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall displacement / wall height (%), away from the soil positive")
+    ax.set_ylabel("K = earth pressure / surcharge")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(f"smooth retaining wall, surcharge {spec.surcharge / 1e3:.0f} kPa")
+    save_figure(fig, os.path.join(out, "response.png"))
+    return result
