@@ -65,6 +65,7 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     if solver.du_prev is not None:
         arrays["du_prev"] = solver.du_prev
     arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})
+    arrays.update(solver.checkpoint_arrays())
     for i, (t, u, cells) in enumerate(history):
         arrays[f"h{i}_t"] = np.array(t)
         arrays[f"h{i}_u"] = u

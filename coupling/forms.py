@@ -26,8 +26,11 @@ class MechanicsForms:
     external: object = None  # compiled loads (force scale), None without loads
 
 
-def mechanics_forms(q, du, boundaries, loads, platens, modulus, length_of):
+def mechanics_forms(q, du, boundaries, loads, platens, modulus, length_of, extra=None):
     """Compiled forms of the problem on quadrature map ``q`` for the increment ``du`` (a function of V).
+
+    ``extra``: a UFL form added to the residual (e.g. the pore pressure's, :mod:`coupling.porous`), its
+    derivative in ``du`` to the Jacobian.
 
     ``boundaries``: :class:`coupling.conditions.Boundaries`; ``loads``: Pressure conditions; ``platens``:
     Platen conditions, whose default stiffness is 1e4 x ``modulus`` (Pa) x the boundary's length
@@ -57,11 +60,15 @@ def mechanics_forms(q, du, boundaries, loads, platens, modulus, length_of):
     internal = ufl.inner(q.piola, ufl.grad(v)) * q.dx
     f_int = fem.form(internal)
     residual = internal
+    if extra is not None:
+        residual += extra
+        stiff += ufl.derivative(extra, du, w)
     if platens:
         residual += penalty
     if loads:
         residual -= ext
-    return MechanicsForms(residual=fem.form(residual) if (loads or platens) else f_int, jacobian=fem.form(stiff),
+    return MechanicsForms(residual=fem.form(residual) if (loads or platens or extra is not None) else f_int,
+                          jacobian=fem.form(stiff),
                           internal=f_int, external=fem.form(ext) if loads else None)
 
 

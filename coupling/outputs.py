@@ -41,9 +41,12 @@ class FieldWriter:
         self.series = FieldSeries(solver.msh, path)
 
     def write(self, t, u, cells):
-        """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}."""
+        """Write time t: the displacement dof array ``u`` and the cell fields {name: (n_own[, 4])}; those named
+        ``node_<name>`` are nodal fields <name> (values at the geometry nodes)."""
         self.total.x.array[:] = u
-        self.series.write(t, {"displacement": self.solver.configuration.nodal_values(self.total)}, cells)
+        nodes = {"displacement": self.solver.configuration.nodal_values(self.total)}
+        nodes.update({k[len("node_"):]: v for k, v in cells.items() if k.startswith("node_")})
+        self.series.write(t, nodes, {k: v for k, v in cells.items() if not k.startswith("node_")})
 
     def close(self):
         self.series.close()
@@ -60,6 +63,7 @@ def cell_fields(solver, acc_dev, micro):
              "anisotropy": "fabric_anisotropy"}
     for key, name in names.items():
         out[name] = q.cell_mean(micro[key])
+    out.update(solver.extra_fields())
     return out
 
 

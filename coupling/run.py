@@ -63,9 +63,10 @@ def run(specimen, args, title):
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
     t_start = time.perf_counter()
-    solver = MultiscaleSolver(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
-                              specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
-                              options=opts, log=log, platens=specimen.platens())
+    solver_class, solver_options = getattr(specimen, "solver", (MultiscaleSolver, {}))
+    solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
+                          specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
+                          options=opts, log=log, platens=specimen.platens(), **solver_options)
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))  # on the initial mesh, before any restore
     if resume:
@@ -76,7 +77,8 @@ def run(specimen, args, title):
         solver.msh.geometry.x[:] = data["x"]
         solver.stress_conv, solver.tangent_conv = data["stress"], data["tangent"]
         solver.set_material(solver.stress_conv, solver.tangent_conv)
-        solver.micro = {n: data[f"micro_{n}"] for n in MICRO_KEYS}
+        solver.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
+        solver.restore_arrays(data)
         solver.du_prev, solver.frac_prev = data.get("du_prev"), float(data["frac_prev"])
         drive = data.get("drive_prev")
         solver.drive_prev = drive if drive is not None and drive.size else None
@@ -88,6 +90,7 @@ def run(specimen, args, title):
         first, history = 0, []
         acc_dev = solver.acc_dev
         micro0 = initial_micro(rves, solver.q.gps, getattr(args, "rve_field_seed", 1))
+        solver.set_micro(micro0)
         mean0 = {k: comm.allreduce(float(micro0[k].sum()), op=MPI.SUM) / n_gp for k in ("void_ratio", "coordination",
                                                                                         "rotation")}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, correction=0.0,

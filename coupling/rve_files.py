@@ -55,11 +55,13 @@ def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None)
 
 
 def rve_of(args, dim, loose=False, seed_offset=0):
-    """The RVE a demo's options name: ``--rve``, or the one prepared from --particles, --pressure,
-    --seed (+ ``seed_offset``) and --material."""
+    """The RVE a demo's options name: ``--rve``, or the one prepared from --particles, --pressure (or the
+    effective pressure ``args.rve_pressure`` of a saturated problem), --seed (+ ``seed_offset``) and
+    --material."""
     if args.rve and not seed_offset:
         return args.rve
-    return prepared_rve(args.particles, args.pressure, args.seed + seed_offset, loose=loose, dim=dim,
+    pressure = getattr(args, "rve_pressure", None) or args.pressure
+    return prepared_rve(args.particles, pressure, args.seed + seed_offset, loose=loose, dim=dim,
                         material=getattr(args, "material_parameters", None))
 
 

@@ -51,7 +51,7 @@ class MultiscaleSolver(Measures):
         self.modulus = self.comm.allreduce(local * len(tangent), op=MPI.SUM) / max(
             self.comm.allreduce(len(tangent), op=MPI.SUM), 1)  # Pa, mean of D11 and D22
         self.forms = mechanics_forms(self.q, self.du, self.boundaries, list(loads), list(platens), self.modulus,
-                                     self.boundary_length)
+                                     self.boundary_length, extra=self.extra_residual())
         # dem_steps: DEM steps run by all RVEs; dem_steps_needed: those of the accepted evaluations alone
         self.timing = dict(assemble_seconds=0.0, solve_seconds=0.0, iterations=0, dem_steps=0.0,
                            dem_steps_needed=0.0)
@@ -65,6 +65,27 @@ class MultiscaleSolver(Measures):
         self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
         self.micro = None
         self.diverged = ""
+
+    # -- hooks of coupled problems (coupling.porous) ---------------------------
+    def extra_residual(self):
+        """A UFL form added to the mechanics residual (its du-derivative to the Jacobian); None here."""
+        return None
+
+    def set_micro(self, micro):
+        """The Gauss points' micro state {MICRO_KEYS: (n,)}, converged (initial, resumed or committed)."""
+        self.micro = micro
+
+    def checkpoint_arrays(self):
+        """Arrays of this rank's state beyond the mechanics', for checkpoints (restored by restore_arrays)."""
+        return {}
+
+    def restore_arrays(self, data):
+        """Restore the state of :meth:`checkpoint_arrays` from a checkpoint's arrays."""
+
+    def extra_fields(self):
+        """Fields beyond the mechanics' for fields.xdmf: {name: (owned cells[, k])}, nodal ones named
+        ``node_<name>`` with (geometry nodes, k) values."""
+        return {}
 
     # -- material ------------------------------------------------------------
     def set_material(self, stress, tangent, dH=None):
@@ -154,7 +175,7 @@ class MultiscaleSolver(Measures):
         configuration is then zero, and the material's Piola stress its Cauchy stress."""
         self.acc_dev = self.acc_dev + voigt.deviatoric_increment(self.q.gradient(self.du))
         self.timing["dem_steps_needed"] += self._last_steps
-        self.micro = self.farm.commit()
+        self.set_micro(self.farm.commit())
         self.stress_conv, self.tangent_conv = self._last
         self.u.x.array[:] += self.du.x.array
         self.configuration.move(self.du)

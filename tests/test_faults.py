@@ -77,6 +77,11 @@ RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint a
     # 3D: eight sphere RVEs in one brick
     "single_element_3d": ("single_element", ["--dim", "3", "--particles", "100", "--steps", "4", "--strain-per-step",
                                              "2e-3", "--no-reference", "--checkpoint-every", "2"]),
+    # the u-p problem: the pore pressure is part of the checkpoint (2 s steps at 1e-4 m/s: 2e-3 of strain each;
+    # rtol 1e-2: the residual of 100-disc undrained RVEs stalls near 4e-3)
+    "undrained_biaxial": ("undrained_biaxial", ["--mesh", "1", "1", "--particles", "100", "--steps", "4",
+                                                "--time-step", "2", "--rtol", "1e-2", "--no-reference",
+                                                "--checkpoint-every", "2"]),
     # stress-controlled reversals: the control state (direction, turning points) must survive the restart
     "cyclic_simple_shear": ("cyclic_simple_shear", ["--single-element", "--amplitude", "1.5e4", "--cycles", "1",
                                                     "--strain-per-step", "2e-3", "--no-reference",

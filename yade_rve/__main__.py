@@ -47,9 +47,13 @@ def parser():
     sub.add_parser("parameters", help="list the material parameters --material takes, with defaults and units")
     rf = sub.add_parser("reference", help="pure-DEM test on one RVE")
     rf.add_argument("--rve", required=True, help="prepared RVE .xml.bz2")
-    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial"],
-                    help="triaxial: a 3D RVE (ezz controlled, sxx = syy = -pressure); the others: 2D")
+    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial", "undrained-biaxial"],
+                    help="triaxial: a 3D RVE (ezz controlled, sxx = syy = -pressure); the others: 2D; "
+                         "undrained-biaxial: --pressure is the total confining stress, the pore fluid a "
+                         "volumetric spring (--pore-pressure, --fluid-modulus)")
     rf.add_argument("--pressure", type=_positive(float), default=1e5, help="Pa, confining")
+    rf.add_argument("--pore-pressure", type=_positive(float), default=1e5, help="undrained: initial, Pa")
+    rf.add_argument("--fluid-modulus", type=_positive(float), default=2.2e9, help="undrained: K_f, Pa")
     rf.add_argument("--axial-strain", type=_positive(float), default=0.05,
                     help="biaxial: |eyy| to reach; triaxial: |ezz|")
     rf.add_argument("--shear-strain", type=_positive(float), default=0.05, help="simple shear: gamma")
@@ -189,6 +193,9 @@ def _reference_rows(reference, args):
     """The rows of the pure-DEM test ``args.test``."""
     if args.test == "triaxial":
         rows = reference.run_triaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
+    elif args.test == "undrained-biaxial":
+        rows = reference.run_undrained_biaxial(args.rve, args.pressure, args.pore_pressure, args.fluid_modulus,
+                                               args.axial_strain, args.strain_per_step)
     elif args.test == "biaxial":
         rows = reference.run_biaxial(args.rve, args.pressure, args.axial_strain, args.strain_per_step)
     elif args.test == "simple-shear":

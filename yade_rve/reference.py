@@ -67,16 +67,29 @@ class MixedControl:
         f = np.array(O.cell.trsf) @ np.linalg.inv(self.f_start)
         return f[0, 0] - 1, f[1, 1] - 1, f[0, 1], np.linalg.det(f[:2, :2]) - 1
 
-    def advance(self, strain_rates, stress_targets):
-        """Run one chunk.  strain_rates: {(i, j): strain per DEM step}; stress_targets: {(i, i): Pa}."""
+    def advance(self, strain_rates, stress_targets, fluid=None):
+        """Run one chunk.  strain_rates: {(i, j): strain per DEM step}; stress_targets: {(i, i): Pa}.
+
+        ``fluid``: a :class:`PoreFluid` in the cell (undrained): the normal stress targets are then total
+        stresses (effective minus its pore pressure), whose stiffness includes the fluid's."""
         s, d = homogenise.stress_and_tangent(self.dim)
         inc = np.zeros((3, 3))  # strain increment per DEM step
         for (i, j), r in strain_rates.items():
             inc[i, j] = r
+        prescribed_dilation = sum(r for (i, j), r in strain_rates.items() if i == j)
         for (i, j), target in stress_targets.items():
             # dstress_v ~ D_vv * dstrain_v: the strain that closes a share of the error over a chunk
             v = self.voigt[(i, j)]
-            inc[i, j] = self.gain * (target - s[v]) / max(d[v, v], 1.0) / self.chunk
+            if fluid is not None and i == j:
+                # the total stress's rate from the prescribed strains (the fluid's -dp = K_f/n dev at once, and
+                # the packing's coupling D_vw) is compensated, so the servo holds it without a lag
+                coupled = sum(d[v, self.voigt[w]] * r * (1 if w[0] == w[1] else 2) for w, r in strain_rates.items())
+                error = target - s[v] + fluid.pressure
+                fluid.integral[v] = fluid.integral.get(v, 0.0) + error  # integral action: no steady offset
+                inc[i, j] = ((self.gain * (error + 0.2 * fluid.integral[v]) / self.chunk - coupled
+                              - fluid.stiffness * prescribed_dilation) / (d[v, v] + fluid.stiffness))
+            else:
+                inc[i, j] = self.gain * (target - s[v]) / max(d[v, v], 1.0) / self.chunk
         # no component faster than the DEM rate: slow the whole increment down, keeping its direction
         peak = np.max(np.abs(inc))
         if peak > self.rate:
@@ -90,6 +103,8 @@ class MixedControl:
         for _ in range(self.chunk - 1):
             O.step()
         self.steps += self.chunk
+        if fluid is not None:
+            fluid.follow(self.strains()[3])
 
     def gradient(self):
         """Deformation gradient of the cell since the start of the test (3x3)."""
@@ -129,6 +144,60 @@ def run_biaxial(rve_path, pressure, axial_strain, strain_per_step=1e-5, rows=100
         ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -pressure, (0, 1): 0.0})
         if -ctl.strains()[1] >= nxt - 1e-12:
             out.append(ctl.row())
+            nxt += every
+    return out
+
+
+class PoreFluid:
+    """The pore fluid of an undrained RVE as a volumetric spring: pore pressure (Pa, compression positive)
+    p = p0 - sum K_f / n dev over the cell's volumetric-strain increments dev (tension positive), with n the
+    current porosity (2D: e / (1 + e) of the discs' section)."""
+
+    def __init__(self, pressure, bulk_modulus, strain=0.0):
+        self.pressure, self.kf, self.strain = float(pressure), float(bulk_modulus), strain
+        self.stiffness = self.kf / porosity()
+        self.integral = {}  # the servo's integrated stress errors (Pa), by Voigt component
+
+    def follow(self, strain):
+        """Update the pressure to the cell's volumetric strain ``strain`` (since the test's start)."""
+        self.pressure -= self.stiffness * (strain - self.strain)
+        self.strain = strain
+        self.stiffness = self.kf / porosity()
+
+
+def porosity():
+    """Porosity of the 2D packing: e / (1 + e), e its void ratio (YADE's voidratio2D)."""
+    e = homogenise.void_ratio(2)
+    return e / (1 + e)
+
+
+def run_undrained_biaxial(rve_path, confining, pore_pressure, bulk_modulus, axial_strain, strain_per_step=1e-5,
+                          rows=100, servo_gain=0.5):
+    """Undrained biaxial compression of a saturated 2D RVE: eyy strain-controlled to -|axial_strain|, the
+    total lateral stress sxx - p held at -``confining`` (Pa), sxy at 0, the pore fluid a volumetric spring
+    (:class:`PoreFluid`, initial ``pore_pressure``, fluid bulk modulus ``bulk_modulus``, Pa).  The RVE must be
+    prepared at the effective pressure confining - pore_pressure.  Rows: the biaxial columns (effective
+    stresses; p is p') and pore_pressure, excess_pore_pressure (Pa).  The servo's gain is below 1: the
+    fluid's stiffness (K_f / n, about 1e10 Pa) answers a lateral strain at once, without the packing's lag."""
+    load(rve_path, 2)
+    s0 = homogenise.stress_and_tangent(2)[0]
+    effective = confining - pore_pressure
+    if abs(-(s0[0] + s0[1]) / 2 - effective) > 0.05 * effective:
+        raise ValueError(f"--rve {rve_path}: its mean stress {-(s0[0] + s0[1]) / 2:.4g} Pa is not the effective "
+                         f"confining pressure {effective:.4g} Pa (confining - pore pressure)")
+    ctl = MixedControl(strain_per_step, gain=servo_gain)
+    fluid = PoreFluid(pore_pressure, bulk_modulus)
+
+    def row():
+        return dict(ctl.row(), pore_pressure=fluid.pressure, excess_pore_pressure=fluid.pressure - pore_pressure)
+    target = -abs(axial_strain)
+    out = [row()]
+    every = abs(target) / rows
+    nxt = every
+    while ctl.strains()[1] > target:
+        ctl.advance({(1, 1): -strain_per_step}, {(0, 0): -confining, (0, 1): 0.0}, fluid=fluid)
+        if -ctl.strains()[1] >= nxt - 1e-12:
+            out.append(row())
             nxt += every
     return out
 

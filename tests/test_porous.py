@@ -1,0 +1,75 @@
+"""The u-p (saturated) problem: Terzaghi's consolidation against the series solution, the undrained and
+drained limits of a single element against pure DEM and the drained run, MPI, bad input."""
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import PY, ROOT, ENV, run_py
+from yade_rve.files import read_csv
+
+
+def consolidation(cells=16, dT=0.002, mpi=0):
+    out = run_py(ROOT / "tests" / "consolidation_check.py", cells, dT, mpi=mpi, timeout=600)
+    return json.loads([l for l in out.splitlines() if l.startswith("RESULT ")][-1][7:])
+
+
+def test_terzaghi_consolidation_matches_the_series_solution():
+    """Pore pressure (largest error over the column's axis, relative to the initial excess p0) and settlement
+    within 1 % of Terzaghi's solution at T = 0.1, 0.3 and 0.6; both smaller on a finer mesh and time step."""
+    fine, coarse = consolidation(16, 0.002), consolidation(4, 0.008)
+    for (ep, es), (cp, cs) in zip(fine["errors"], coarse["errors"]):
+        assert ep < 0.01 and es < 0.01, fine["errors"]
+        assert ep < cp and es < cs, (fine["errors"], coarse["errors"])
+
+
+def test_two_ranks_give_the_serial_consolidation():
+    serial, two = consolidation(16, 0.004), consolidation(16, 0.004, mpi=2)
+    for a, b in zip(serial["profiles"], two["profiles"]):
+        assert np.allclose(a, b, rtol=1e-8, atol=1e-8 * max(map(abs, a)))
+    assert np.allclose(serial["settlements"], two["settlements"], rtol=1e-8)
+
+
+@pytest.mark.parametrize("opts,name", [(["--permeability", "0"], "--permeability"),
+                                       (["--fluid-modulus", "-1"], "--fluid-modulus"),
+                                       (["--time-step", "0"], "--time-step"), (["--drained", "roof"], "--drained"),
+                                       (["--pressure", "5e4"], "--pressure")])
+def test_bad_fluid_input_exits_2(tmp_path, opts, name):
+    p = subprocess.run([PY, ROOT / "demos" / "undrained_biaxial.py", "--out", tmp_path / "o", *opts], cwd=ROOT, env=ENV,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and name in p.stderr and not (tmp_path / "o").exists(), p.stderr
+
+
+def single_element(out, *opts):
+    """One element of 400-disc RVEs compressed 1e-3 per step (1e-4 m/s, time step 1 s) to 3 % strain."""
+    run_py(ROOT / "demos" / "undrained_biaxial.py", "--out", out, "--mesh", 1, 1, "--steps", 30, *opts, timeout=1200)
+    return read_csv(out / "response.csv")
+
+
+@pytest.mark.slow
+def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
+    """Impermeable all round: against the pure-DEM undrained biaxial test of the same RVE (the pore fluid a
+    volumetric spring, the total lateral stress held): q, p' and the excess pore pressure RMS within 3 %."""
+    ms = single_element(tmp_path / "u", "--no-micro")
+    ref = read_csv(tmp_path / "u" / "reference.csv")
+    from coupling.undrained import undrained_deviations
+    dq, dp, du = undrained_deviations(ms, ref)
+    assert dq < 0.03 and dp < 0.03 and du < 0.03, (dq, dp, du)
+    assert np.abs(ms["volumetric_strain"]).max() < 1e-4  # undrained: the volume is (nearly) kept
+    assert np.allclose(ms["total_sxx"], -2e5, rtol=1e-3)
+
+
+@pytest.mark.slow
+def test_drained_limit_gives_the_drained_response(tmp_path, cache):
+    """Drained at the top, Kozeny-Carman permeability, 1 s per step (the consolidation time of the 0.1 m
+    element is milliseconds): the excess pore pressure vanishes and q/p' is the drained single element's
+    (the biaxial demo's, same RVE and strain) within 1 % RMS."""
+    ms = single_element(tmp_path / "d", "--drained", "top", "--no-micro", "--no-reference")
+    run_py(ROOT / "demos" / "single_element.py", "--out", tmp_path / "dry", "--steps", 30, "--strain-per-step", 1e-3,
+           "--no-micro", "--no-reference")
+    dry = read_csv(tmp_path / "dry" / "response.csv")
+    assert np.abs(ms["excess_pore_pressure"]).max() < 0.01 * 1e5
+    ratio, dry_ratio = ms["q"] / ms["p"], np.interp(-ms["axial_strain"], -dry["axial_strain"], dry["q"] / dry["p"])
+    rms = np.sqrt(np.mean((ratio - dry_ratio) ** 2)) / np.sqrt(np.mean(dry_ratio ** 2))
+    assert rms < 0.01, rms
