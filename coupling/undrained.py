@@ -25,7 +25,7 @@ from .porous import PoreFluid, PoroSolver
 class SaturatedBiaxialSpecimen(BiaxialSpecimen):
     fluid: PoreFluid = field(default_factory=PoreFluid)
     element = ("S", 2)
-    qdegree = 2
+    qdegree: int = 4  # 3 x 3 Gauss points; 2 (2 x 2, the authors') leaves the single element a spurious mode
 
     @property
     def solver(self):

@@ -50,10 +50,11 @@ def single_element(out, steps, *opts):
 @pytest.mark.slow
 def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
     """Impermeable all round: against the pure-DEM undrained biaxial test of the same RVE (the pore fluid a
-    volumetric spring, the total lateral stress held): q, p' and the excess pore pressure RMS within 3 %, to
-    1.5 % strain (measured 0.20, 0.05 and 0.37 %; to 3 % strain, where the excess pore pressure has turned
-    negative, 3.0, 0.17 and 5.8 %: not within the floor there, see the README)."""
-    ms = single_element(tmp_path / "u", 15, "--no-micro")
+    volumetric spring, the total lateral stress held) to 3 % strain, where the dense packing's excess pore
+    pressure has turned negative (it has no peak of q here): q, p' and the excess pore pressure RMS within 3 %
+    (measured 0.46, 0.28 and 0.97 %; two pure-DEM runs whose servo gains differ by 2 differ by 0.6, 0.1 and
+    1.0 %)."""
+    ms = single_element(tmp_path / "u", 30, "--no-micro")
     ref = read_csv(tmp_path / "u" / "reference.csv")
     from coupling.undrained import undrained_deviations
     dq, dp, du = undrained_deviations(ms, ref)
@@ -66,15 +67,16 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
 def test_drained_limit_gives_the_drained_response(tmp_path, cache):
     """Drained at the top, Kozeny-Carman permeability, 1 s per step (the consolidation time of the 0.1 m
     element is milliseconds): the excess pore pressure stays below 1 % of the initial pore pressure and q/p' is
-    the drained single element's (the biaxial demo's, same RVE and strain) within 1 % RMS up to its peak
-    (past it two runs of one RVE part ways: 5.4 % RMS to 3 % strain, measured)."""
-    ms = single_element(tmp_path / "d", 15, "--drained", "top", "--no-micro", "--no-reference")
-    run_py(ROOT / "demos" / "single_element.py", "--out", tmp_path / "dry", "--steps", 15, "--strain-per-step", 1e-3,
+    the drained single element's (the biaxial demo's, same RVE and strain) within 1 % RMS to its peak plus 1 %
+    strain (measured 0.43 %; to 3 %, 1.3 %: past the peak the two discretisations, 9 and 4 RVEs, part ways)."""
+    ms = single_element(tmp_path / "d", 30, "--drained", "top", "--no-micro", "--no-reference")
+    run_py(ROOT / "demos" / "single_element.py", "--out", tmp_path / "dry", "--steps", 30, "--strain-per-step", 1e-3,
            "--no-micro", "--no-reference")
     dry = read_csv(tmp_path / "dry" / "response.csv")
     assert np.abs(ms["excess_pore_pressure"]).max() < 0.01 * 1e5
-    peak = int(np.argmax(dry["q"] / dry["p"])) + 1
-    ms, dry = {k: v[:peak] for k, v in ms.items()}, {k: v[:peak] for k, v in dry.items()}
+    ratio = dry["q"] / dry["p"]
+    window = -ms["axial_strain"] <= -dry["axial_strain"][int(np.argmax(ratio))] + 0.01 + 1e-9
+    ms = {k: v[window] for k, v in ms.items()}
     ratio, dry_ratio = ms["q"] / ms["p"], np.interp(-ms["axial_strain"], -dry["axial_strain"], dry["q"] / dry["p"])
     rms = np.sqrt(np.mean((ratio - dry_ratio) ** 2)) / np.sqrt(np.mean(dry_ratio ** 2))
     assert rms < 0.01, rms
