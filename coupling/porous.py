@@ -228,8 +228,8 @@ class PoroSolver(MultiscaleSolver):
         self.dp_prev = data.get("dp_prev")
 
     def extra_fields(self):
-        """The pore pressure (nodal and cell mean, Pa), its excess over the initial, the Darcy flux (cell mean,
-        m/s: -kappa grad p) and the Gauss points' porosity."""
+        """The pore pressure (nodal, Pa), the cells' mean excess pore pressure over the initial one (Pa), the Darcy
+        flux (cell mean, m/s: -kappa grad p) and the Gauss points' porosity (cell mean)."""
         if not hasattr(self, "_grad_p"):
             self._grad_p = fem.Expression(ufl.grad(self.p), self.q.points)
             self._p_gp = fem.Expression(self.p, self.q.points)
@@ -244,6 +244,6 @@ class PoroSolver(MultiscaleSolver):
         nodal = np.full(len(dofs), np.nan)
         nodal[dofs >= 0] = self._p_nodes.x.array[dofs[dofs >= 0]]
         p_cell = self.q.cell_mean(self._p_gp.eval(cells).reshape(-1))
-        return {"node_pore_pressure": nodal, "pore_pressure": p_cell,
-                "excess_pore_pressure": p_cell - self.fluid.pore_pressure,
+        # (one name, one centre: ParaView's XDMF reader crashes on a nodal and a cell field of the same name)
+        return {"node_pore_pressure": nodal, "excess_pore_pressure": p_cell - self.fluid.pore_pressure,
                 "darcy_flux": self.q.cell_mean(-kappa[:, None] * grad), "porosity": self.q.cell_mean(self.porosity_gp)}

@@ -80,3 +80,23 @@ def test_drained_limit_gives_the_drained_response(tmp_path, cache):
     ratio, dry_ratio = ms["q"] / ms["p"], np.interp(-ms["axial_strain"], -dry["axial_strain"], dry["q"] / dry["p"])
     rms = np.sqrt(np.mean((ratio - dry_ratio) ** 2)) / np.sqrt(np.mean(dry_ratio ** 2))
     assert rms < 0.01, rms
+
+
+def test_saturated_fields_open_in_paraview(tmp_path, cache):
+    """fields.xdmf of a u-p run: the pore pressure a nodal field, the excess pore pressure, Darcy flux and
+    effective stress cell fields, one dataset per step that ParaView warps and colours; the nodal pore
+    pressure's mean equals the response's area mean (computed by integration, not from the nodes)."""
+    from conftest import fields_as_read
+    out = tmp_path / "w"
+    run_py(ROOT / "demos" / "undrained_biaxial.py", "--out", out, "--mesh", 1, 2, "--particles", 60, "--steps", 2,
+           "--time-step", 2, "--rtol", 3e-2, "--no-reference", "--no-micro", timeout=600)
+    ms, pv = fields_as_read(out / "fields.xdmf", "excess_pore_pressure")
+    assert pv["reader_type"] == "vtkUnstructuredGrid" == pv["warped_type"] and pv["times"] == [0.0, 1.0, 2.0]
+    assert set(pv["point_arrays"]) == {"displacement", "pore_pressure"}
+    assert {"excess_pore_pressure", "darcy_flux", "stress", "porosity"} <= set(pv["cell_arrays"])
+    t, point, cell = ms["steps"][-1]
+    resp = read_csv(out / "response.csv")
+    assert abs(point["pore_pressure"].mean() - resp["pore_pressure"][-1]) < 1e-3 * abs(resp["excess_pore_pressure"][-1])
+    excess = cell["excess_pore_pressure"][0]
+    assert abs(resp["excess_pore_pressure"][-1]) > 1e3 and cell["darcy_flux"][0].shape[1] == 3
+    assert np.allclose(pv["range"], [excess.min(), excess.max()], rtol=1e-9, atol=1e-9)
