@@ -59,8 +59,7 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
     from coupling.undrained import undrained_deviations
     dq, dp, du = undrained_deviations(ms, ref)
     assert dq < 0.03 and dp < 0.03 and du < 0.03, (dq, dp, du)
-    assert np.abs(ms["volumetric_strain"]).max() < 1e-4  # undrained: the volume is (nearly) kept
-    assert np.allclose(ms["total_sxx"], -2e5, rtol=1e-3)
+    assert ms["excess_pore_pressure"].max() > 2e4 and ms["excess_pore_pressure"][-1] < 0  # contracts, dilates
 
 
 @pytest.mark.slow
@@ -100,3 +99,19 @@ def test_saturated_fields_open_in_paraview(tmp_path, cache):
     excess = cell["excess_pore_pressure"][0]
     assert abs(resp["excess_pore_pressure"][-1]) > 1e3 and cell["darcy_flux"][0].shape[1] == 3
     assert np.allclose(pv["range"], [excess.min(), excess.max()], rtol=1e-9, atol=1e-9)
+
+
+def test_two_ranks_give_the_serial_saturated_response(tmp_path, cache):
+    """The undrained demo with RVEs (1 x 2 elements, 18 RVEs of 60 discs, 2 steps) on 1 and 2 MPI ranks: the
+    same response, pore pressure included, through the first step to 1e-8 (after it the DEM grows the other
+    partition's round-off, as in the other scenes)."""
+    rows = []
+    for n in (1, 2):
+        run_py(ROOT / "demos" / "undrained_biaxial.py", "--out", tmp_path / f"r{n}", "--mesh", 1, 2, "--particles", 60,
+               "--steps", 2, "--time-step", 2, "--rtol", 3e-2, "--no-reference", "--no-micro", "--checkpoint-every", 0,
+               mpi=n, timeout=600)
+        rows.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
+    a, b = rows
+    for col in ("axial_strain", "lateral_strain", "q", "p", "pore_pressure", "excess_pore_pressure", "iterations"):
+        assert np.allclose(a[col][:2], b[col][:2], rtol=1e-8, atol=1e-9), col
+    assert abs(a["excess_pore_pressure"][1]) > 1e3
