@@ -137,6 +137,18 @@ class Measures:
         boundaries, the work of the reactions on v."""
         return self.configuration.virtual_work(self.forms.residual, v)
 
+    def boundary_reaction(self, where, component):
+        """The residual's work (N/m) on a unit displacement of boundary ``where``'s dofs in ``component``: on a
+        Dirichlet boundary its reaction, including the share of any load on nodes it shares with a loaded
+        boundary (which the internal force alone, :meth:`boundary_force`, would count as reaction)."""
+        pushes = self.__dict__.setdefault("_pushes", {})  # {(where, component): unit field on its dofs}
+        if (where, component) not in pushes:
+            from dolfinx import fem
+            push = fem.Function(self.V)
+            push.x.array[self.boundaries.dofs(where, self.V.sub(component))] = 1.0
+            pushes[(where, component)] = push
+        return self.virtual_work(pushes[(where, component)])
+
     def boundary_mean(self, where, component):
         """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
         return self.configuration.boundary_mean(where, component)

@@ -106,16 +106,11 @@ class FootingSpecimen(Specimen):
 
     def response(self, solver):
         """Settlement (m, down positive) and bearing pressure (Pa) of the converged state."""
-        if "push" not in self._cache:  # the footing's vertical dofs: their reaction is the residual's work on it
-            from dolfinx import fem
-            push = fem.Function(solver.V)
-            push.x.array[solver.boundaries.dofs("footing", solver.V.sub(1))] = 1.0
-            self._cache["push"] = push
         settlement = -solver.boundary_mean("footing", 1)
         width = solver.boundary_length("footing")
         # the residual (internal minus external force) at the footing's nodes: its edge node, shared with the
         # surface, carries a share of the surcharge, which the internal force alone would count as bearing
-        bearing = -solver.virtual_work(self._cache["push"]) / width
+        bearing = -solver.boundary_reaction("footing", 1) / width
         return dict(settlement=settlement, settlement_ratio=settlement / self.half_width, bearing_pressure=bearing,
                     bearing_ratio=bearing / self.surcharge, footing_width=width,
                     horizontal_force=solver.boundary_force("footing", 0))

@@ -91,14 +91,9 @@ class RetainingWallSpecimen(Specimen):
     def response(self, solver):
         """Wall displacement (m, away from the soil positive), earth pressure (Pa) and K of the converged
         state."""
-        if "push" not in self._cache:  # the wall's horizontal dofs: their reaction is the residual's work on them
-            from dolfinx import fem
-            push = fem.Function(solver.V)
-            push.x.array[solver.boundaries.dofs("wall", solver.V.sub(0))] = 1.0
-            self._cache["push"] = push
         disp = solver.boundary_mean("wall", 0) - self.width
         length = solver.boundary_length("wall")
-        pressure = -solver.virtual_work(self._cache["push"]) / length
+        pressure = -solver.boundary_reaction("wall", 0) / length  # the residual's work on the wall's dofs
         return dict(wall_displacement=disp, displacement_ratio=disp / self.wall_height, earth_pressure=pressure,
                     earth_pressure_coefficient=pressure / self.surcharge, wall_length=length,
                     wall_shear_force=solver.boundary_force("wall", 1))
