@@ -152,12 +152,10 @@ class PoroSolver(MultiscaleSolver):
         self.dp.x.array[:] = 0.0
 
     def predict(self, fraction):
-        drive = self.dirichlet.drive(fraction)
-        prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
-        scale = float(drive @ prev / (prev @ prev)) if prev @ prev > 0 else 0.0
+        """The mechanics' predictor, with the previous step's pore-pressure increment scaled alike."""
         ok = super().predict(fraction)
         if ok and self.dp_prev is not None:
-            self.dp.x.array[:] = self.dp_prev * scale
+            self.dp.x.array[:] = self.dp_prev * self.predict_scale
         return ok
 
     def residual(self):

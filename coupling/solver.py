@@ -114,6 +114,7 @@ class MultiscaleSolver(Measures):
         # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
         prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
         scale = float(drive @ prev / (prev @ prev)) if prev @ prev > 0 else 0.0
+        self.predict_scale = scale  # (a coupled problem scales its other unknowns' increments alike)
         if self.du_prev is None or scale == 0.0:
             return False
         self.du.x.array[:] = self.du_prev * scale
