@@ -27,7 +27,8 @@ class BatchFarm:
         self.keys = [gp_key(g) for g in self.gps]
         self.jobs = max(1, int(workers))
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
-        self.dirs = {n: os.path.join(os.path.abspath(work_dir), n) for n in ("states", "trial", "results", "logs")}
+        self.dirs = {n: os.path.join(os.path.abspath(work_dir), n)
+                     for n in ("states", "trial", "continued", "results", "logs")}
         for d in self.dirs.values():
             os.makedirs(d, exist_ok=True)
         for k in self.keys:
@@ -49,11 +50,12 @@ class BatchFarm:
     def _path(self, kind, k, ext=".xml.bz2"):
         return os.path.join(self.dirs[kind], exchange.state_file_name(k).replace(".xml.bz2", ext))
 
-    def _results(self, dH, mode):
-        """{key: result} of one yade-batch job per Gauss point (``mode`` evaluate or state), failed jobs rerun."""
+    def _results(self, dH, mode, source="states"):
+        """{key: result} of one yade-batch job per Gauss point (``mode`` evaluate or state) on the states in
+        folder ``source``, failed jobs rerun."""
         results, todo = {}, list(self.keys)
         while todo:
-            got, why = self._run_jobs(todo, dH, mode)
+            got, why = self._run_jobs(todo, dH, mode, source)
             results.update(got)
             todo = [k for k in todo if k not in got]
             for k in todo:
@@ -71,9 +73,16 @@ class BatchFarm:
         return (np.array([results[k]["stress"] for k in self.keys]),
                 np.array([results[k]["tangent"] for k in self.keys]))
 
-    def evaluate(self, dH):
+    def evaluate(self, dH, continued=False):
+        """``continued``: each job deforms the last trial (moved to ``continued/``) on to dH."""
         t0 = time.perf_counter()
-        results = self._results({k: d for k, d in zip(self.keys, dH)}, "evaluate")
+        step_dH = {k: np.asarray(d) for k, d in zip(self.keys, dH)}
+        if continued:
+            for k in self.keys:
+                os.replace(self._path("trial", k), self._path("continued", k))
+            jobs = {k: exchange.continuation_increment(step_dH[k], self._trial_dH[k]) for k in self.keys}
+        self._trial_dH = step_dH
+        results = self._results(jobs if continued else step_dH, "evaluate", "continued" if continued else "states")
         stress = np.array([results[k]["stress"] for k in self.keys])
         tangent = np.array([results[k]["tangent"] for k in self.keys])
         info = np.array([results[k]["info"] for k in self.keys])
@@ -87,8 +96,9 @@ class BatchFarm:
     def _log(self, k):
         return os.path.join(self.dirs["logs"], f"job.{exchange.state_file_name(k)[:-8]}.log")
 
-    def _run_jobs(self, keys, dH, mode="evaluate"):
-        """One yade-batch run for ``keys``; return ({key: result dict}, {key: why it failed})."""
+    def _run_jobs(self, keys, dH, mode="evaluate", source="states"):
+        """One yade-batch run for ``keys`` on their states in folder ``source``; return ({key: result dict},
+        {key: why it failed})."""
         for k in keys:
             for p in (self._path("results", k, ".npz"), self._path("trial", k)):
                 if os.path.exists(p):
@@ -101,7 +111,7 @@ class BatchFarm:
                 padded = np.zeros((3, 3))
                 d = np.shape(dH[k])[0]
                 padded[:d, :d] = dH[k]
-                f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path("states", k)),
+                f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path(source, k)),
                                   repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
                                  + [repr(float(x)) for x in padded.ravel()]
                                  + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")

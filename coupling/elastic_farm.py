@@ -55,7 +55,8 @@ class ElasticFarm:
     def converged(self):
         return self.stress.copy(), self._tangents(len(self.gps))
 
-    def evaluate(self, dH):
+    def evaluate(self, dH, continued=False):
+        """(``continued`` changes nothing: the answer depends on dH alone.)"""
         R, log_u = polar_log(dH)
         eps = voigt.from_tensor(log_u) * voigt.engineering(self.dim)
         s = voigt.to_tensor(self.stress + eps @ self.C.T, self.dim)

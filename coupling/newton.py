@@ -8,10 +8,12 @@ any later problem: 3D, u-p) through one load step.  The system provides:
 * ``residual() -> float``: assemble the residual of the current increment, its norm relative to the
   force scale;
 * ``solve_correction() -> Vec``: the Newton correction for the current residual (raw, before relaxation);
-* ``apply_correction(omega, fraction) -> float``: add omega x the correction; the correction's size
-  relative to the load step's increment;
-* ``evaluate() -> str | None``: the material at the new increment (a note for the progress line), or
-  None when the iterate diverged (``diverged`` then says why): the iteration failed, not the material;
+* ``correction_size(omega, fraction) -> float``: the size omega x the current correction would have once
+  added, relative to the load step's increment (nothing changed);
+* ``apply_correction(omega, fraction) -> float``: add omega x the correction; its ``correction_size``;
+* ``evaluate(continued=False) -> str | None``: the material at the new increment (a note for the progress
+  line), or None when the iterate diverged (``diverged`` then says why): the iteration failed, not the
+  material; ``continued``: the RVEs go on from their last trials instead of the converged states;
 * ``converged(fraction)``, ``accept()``, ``revert()``; ``step_count``, the load steps done.
 """
 import time
@@ -35,6 +37,23 @@ class NewtonOptions:
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
     predictor: bool = True  # start each step from the previous step's increment (one extra RVE evaluation)
     tangent_floor: float = 1e-3  # Jacobian regularisation, x the initial mean modulus (see set_material)
+    continuation: str = "off"  # "on": the iterations after a step's first evaluation continue the RVEs'
+    # trials (a correction's DEM steps) instead of restarting them from the converged states (measured:
+    # a third of the DEM work, q/p about 1 % lower before the peak: benchmarks/acceptance.py)
+    floor_factor: float = 3.0  # accept a stalled residual up to this x rtol (its noise floor); 0: never
+
+
+def at_floor(residuals, correction, options):
+    """True when the iterate with residuals ``residuals`` (of the evaluated iterates, last = current) has
+    reached the residual's floor: the RVEs' stress noise, against which further iterations only grind.
+
+    Reached when the displacement has converged (the pending ``correction`` below utol), the last iteration
+    reduced the residual by less than 20 % and the residual is below ``floor_factor`` x rtol (above that a
+    stalled residual is a failure, not noise)."""
+    if options.floor_factor <= 0 or len(residuals) < 2 or correction >= options.utol:
+        return False
+    res = residuals[-1]
+    return res < options.floor_factor * options.rtol and res > 0.8 * residuals[-2]
 
 
 @dataclass
@@ -46,6 +65,7 @@ class StepReport:
     seconds: float
     cuts: int
     dem_work: float = float("nan")  # the step's DEM work in evaluations of every RVE (set by the system)
+    floor: float = float("nan")  # the residual floor a (sub)step stopped at (at_floor), NaN if none did
 
 
 def aitken(omega, prev, raw):
@@ -69,35 +89,51 @@ class NewtonLoop:
         self.system, self.options, self.log = system, options, log
 
     def solve(self, fraction):
-        """Try one (sub)step of ``fraction`` of a full step; return (converged, iterations, last (res, corr))."""
+        """Try one (sub)step of ``fraction`` of a full step; return (converged, evaluations, last (residual,
+        correction), floor).
+
+        An evaluated iterate is accepted when its residual is below rtol and the correction that would follow
+        it is below utol (the remaining error estimated before, not after, one more RVE evaluation), or when
+        its residual has reached its floor (:func:`at_floor`; ``floor`` is then that residual, else NaN).
+        With ``continuation`` "on" the iterations after the first evaluation continue the RVEs' trials."""
         opt, sys_ = self.options, self.system
         sys_.start(fraction)
-        prev, omega, last = None, 1.0, (np.inf, np.inf)
+        prev, omega = None, 1.0
         evals = 1 if opt.predictor and sys_.predict(fraction) else 0
         res = sys_.residual()
+        residuals = [res] if evals else []
         if evals:
             self.log(f"    predictor: residual {res:.2e}", flush=True)
-        it = evals
-        for it in range(evals + 1, opt.max_iter + 1):
+        last = (res, np.inf)
+        while True:
             raw = sys_.solve_correction()
-            if opt.acceleration == "aitken":
-                omega, prev = aitken(omega, prev, raw)
+            new_omega, new_prev = aitken(omega, prev, raw) if opt.acceleration == "aitken" else (1.0, raw)
+            if evals:
+                pending = sys_.correction_size(new_omega, fraction)
+                last = (res, pending)
+                if res < 1e-10 or (res < opt.rtol and pending < opt.utol):
+                    sys_.converged(fraction)
+                    return True, evals, last, float("nan")
+                if at_floor(residuals, pending, opt):
+                    self.log(f"    residual floor {res:.2e} reached (correction {pending:.2e})", flush=True)
+                    sys_.converged(fraction)
+                    return True, evals, last, res
+            if evals >= opt.max_iter:
+                return False, evals, last, float("nan")
+            omega, prev = new_omega, new_prev
             corr = sys_.apply_correction(omega, fraction)
-            note = sys_.evaluate()
+            continued = opt.continuation == "on" and evals > 0
+            evals += 1
+            note = sys_.evaluate(continued=continued)
             if note is None:
-                last = (np.inf, np.inf)
-                self.log(f"    iteration {it}: {sys_.diverged}: the iteration failed", flush=True)
-                break
+                self.log(f"    iteration {evals}: {sys_.diverged}: the iteration failed", flush=True)
+                return False, evals, (np.inf, np.inf), float("nan")
             res = sys_.residual()
+            residuals.append(res)
             last = (res, corr)
-            self.log(f"    iteration {it}: residual {res:.2e}  correction {corr:.2e}  {note}", flush=True)
+            self.log(f"    iteration {evals}: residual {res:.2e}  correction {corr:.2e}  {note}", flush=True)
             if not (np.isfinite(res) and np.isfinite(corr)):
-                break
-            # the correction test is void at round-off residual (e.g. a linear material's first iteration)
-            if res < opt.rtol and (corr < opt.utol or res < 1e-10):
-                sys_.converged(fraction)
-                return True, it, last
-        return False, it, last
+                return False, evals, last, float("nan")
 
     def step(self, fraction=1.0, check=None):
         """Advance one load step of ``fraction`` x the prescribed increments (cut if needed).
@@ -108,11 +144,11 @@ class NewtonLoop:
         solved again from the last accepted state.  Returns a StepReport; raises NonConvergence after
         ``max_cuts`` halvings (an unconverged step is never accepted)."""
         sys_, t0 = self.system, time.perf_counter()
-        done, cuts, iters, last, redo = 0.0, 0, 0, None, 0
+        done, cuts, iters, last, redo, floors = 0.0, 0, 0, None, 0, []
         target = frac = float(fraction)
         while done < target - 1e-12 * max(target, 1.0):
             frac = min(frac, target - done)
-            ok, it, end = self.solve(frac)
+            ok, it, end, floor = self.solve(frac)
             iters += it
             if not ok:
                 sys_.revert()
@@ -136,5 +172,7 @@ class NewtonLoop:
             sys_.accept()
             done += frac
             last = end
+            floors.append(floor)
         sys_.step_count += 1
-        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts)
+        floor = float(np.nanmax(floors)) if np.isfinite(floors).any() else float("nan")
+        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts, floor=floor)

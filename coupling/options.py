@@ -44,6 +44,13 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                          "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=3e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
+    ap.add_argument("--continuation", default="off", choices=["off", "on"],
+                    help="Newton iterations after a step's first RVE evaluation: restart the RVEs from their "
+                         "converged states (off), or deform their trials on by the correction (on: a third "
+                         "of the DEM work, q/p about 1 %% lower before the peak, measured)")
+    ap.add_argument("--floor-factor", type=float, default=3.0,
+                    help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
+                         "iteration, correction below --utol) if it is below this x --rtol (0: never)")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
     ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
     ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
@@ -129,6 +136,8 @@ def _check(args):
     for name in ("pressure", "strain_per_step", "dem_strain_rate", "rtol", "utol"):
         if not getattr(args, name, 1.0) > 0:
             bad("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
+    if getattr(args, "floor_factor", 0.0) < 0:
+        bad("--floor-factor", f"must be 0 (off) or positive, got {args.floor_factor}")
     if args.steps < 1:
         bad("--steps", f"must be at least 1, got {args.steps}")
     if args.relax is not None and not args.relax > 0:

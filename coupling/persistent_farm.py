@@ -28,7 +28,9 @@ class WorkerPool:
     """W YADE worker processes, each owning the RVEs of the Gauss points ``keys`` that ``owner`` gives it.
 
     ``load_request(rves)`` builds the request that loads {gp: state}; ``base`` holds each RVE's last saved
-    state, ``history`` the committed increments since ([{gp: dH}]), ``last_dH`` the evaluation in progress."""
+    state, ``history`` the committed steps since, each the chain of requests its committed trials were
+    reached by ([[(cmd, {gp: dH})]], cmd "evaluate" then any "continue"), ``chain`` that of the trials in
+    progress."""
 
     def __init__(self, keys, n, base, load_request, log_dir, trials, timeout, timing):
         self.keys, self.base, self.load_request, self.timing = keys, dict(base), load_request, timing
@@ -43,7 +45,7 @@ class WorkerPool:
         self.work = {k: 0.0 for k in keys}   # its DEM steps (0: none yet)
         self.asked = {k: 0.0 for k in keys}  # DEM steps the current evaluation asks for
         self.failures = {k: 0 for k in keys}
-        self.history, self.last_dH = [], {}
+        self.history, self.chain = [], []
         self.broken = False  # set when a Gauss point failed too often: nothing more is sent
 
     def keys_of(self, w):
@@ -53,7 +55,7 @@ class WorkerPool:
         """Seconds RVE k's part of a request is expected to take: its last measured cost, for an evaluation
         scaled up by the DEM steps it asks for against those of the last one (a predictor after cuts, an
         Aitken factor of 5 can ask for many times more)."""
-        if kind == "evaluate" and self.work[k] > 0:
+        if kind in ("evaluate", "continue") and self.work[k] > 0:
             return self.cost[k] * max(1.0, self.asked[k] / self.work[k])
         return self.cost[k]
 
@@ -92,7 +94,7 @@ class WorkerPool:
                     continue
                 if not ans["ok"]:
                     raise FarmError(f"YADE worker {w} failed: {ans['error']}; log {self.workers[w].log_path}")
-                bad = self._non_finite(ans["result"]) if kind == "evaluate" else None
+                bad = self._non_finite(ans["result"]) if kind in ("evaluate", "continue") else None
                 if bad is not None:
                     faults[w] = (f"returned non-finite stress or tangent at Gauss point {bad}", bad)
                     continue
@@ -132,11 +134,19 @@ class WorkerPool:
         if kind == "load":
             return  # the load request itself is resent
         self.one(w, self.load_request({k: self.base[k] for k in keys}))
-        for dh in self.history:
-            self.one(w, exchange.request("evaluate", dH={k: dh[k] for k in keys}))
+        for chain in self.history:
+            self._replay(w, chain)
             self.one(w, exchange.request("commit"))
-        if kind == "commit":  # the trial being committed was lost with the worker: recompute it
-            self.one(w, exchange.request("evaluate", dH={k: self.last_dH[k] for k in keys}))
+        if kind == "commit":  # the trials being committed were lost with the worker: recompute them
+            self._replay(w, self.chain)
+        elif kind in ("evaluate", "continue"):  # the trials the failed request continues (it is resent)
+            self._replay(w, self.chain[:-1])
+
+    def _replay(self, w, chain):
+        """Redo a chain of evaluate/continue requests on worker w's RVEs (deterministic: the same trials)."""
+        keys = self.keys_of(w)
+        for cmd, dh in chain:
+            self.one(w, exchange.request(cmd, dH={k: dh[k] for k in keys}))
 
     def one(self, w, req):
         """A request to one worker (a fault here counts like any other)."""
@@ -215,21 +225,26 @@ class PersistentFarm:
     def converged(self):
         return self._stacked(self._to_all("state"))
 
-    def evaluate(self, dH):
+    def evaluate(self, dH, continued=False):
         t0, pool = time.perf_counter(), self.pool
-        pool.last_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
-        for k, d in pool.last_dH.items():  # the DEM steps asked for (yade_rve.deformation.dem_steps_for)
-            pool.asked[k] = max(np.ceil(np.max(np.abs(d)) / self.strain_per_step), 2.0)
+        cmd = "continue" if continued else "evaluate"
+        step_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
+        last = pool.chain[-1][1] if continued else None
+        for k, d in step_dH.items():  # the DEM steps asked for (yade_rve.deformation.dem_steps_for)
+            inc = exchange.continuation_increment(d, last[k]) if continued else d
+            pool.asked[k] = max(np.ceil(np.max(np.abs(inc)) / self.strain_per_step), 2.0)
+        pool.chain = (pool.chain if continued else []) + [(cmd, step_dH)]
         res = {}
-        for part in pool.all({w: exchange.request("evaluate", dH=d) for w, d in self._by_worker(list(dH)).items()},
-                             "evaluate").values():
+        for part in pool.all({w: exchange.request(cmd, dH=d) for w, d in self._by_worker(list(dH)).items()},
+                             cmd).values():
             res.update(part)
         stress, tangent = self._stacked(res)
         info = {name: np.array([res[k][2][name] for k in self.keys]) for name in STEP_INFO_KEYS}
         per_worker = np.zeros(len(pool.workers))
         for k, s, steps in zip(self.keys, info["dem_seconds"] + info["restore_seconds"], info["dem_steps"]):
-            pool.cost[k] = s             # seconds: for the deadlines
-            pool.work[k] = float(steps)  # DEM steps: for the balance (deterministic, so runs repeat exactly)
+            if not continued:  # a whole step's: seconds for the deadlines, DEM steps for the balance
+                pool.cost[k] = s             # (steps: deterministic, so runs repeat exactly)
+                pool.work[k] = float(steps)
             per_worker[pool.owner[k]] += s
         self.timing["dem_seconds"] += float(info["dem_seconds"].sum())
         self.timing["stepping_seconds"] += float(info["stepping_seconds"].sum())
@@ -241,7 +256,8 @@ class PersistentFarm:
     def commit(self):
         t0 = time.perf_counter()
         res = self._to_all("commit")
-        self.pool.history.append(self.pool.last_dH)
+        self.pool.history.append(self.pool.chain)
+        self.pool.chain = []
         self.timing["commit_seconds"] += time.perf_counter() - t0
         self.timing["worker_rss_mb"] = max([self.timing["worker_rss_mb"]] + [w.rss_mb() for w in self.pool.workers])
         if self.rebalance_enabled:
@@ -276,6 +292,7 @@ class PersistentFarm:
         self.timing["migrate_seconds"] += time.perf_counter() - t0
 
     def revert(self):
+        self.pool.chain = []
         if not self.pool.broken:
             self._to_all("revert")
 

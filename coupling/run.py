@@ -58,7 +58,9 @@ def run(specimen, args, title):
                          tangent=args.tangent, trials=args.trials, dim=specimen.dim)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
-                         max_cuts=args.max_cuts, acceleration=args.acceleration)
+                         max_cuts=args.max_cuts, acceleration=args.acceleration,
+                         floor_factor=getattr(args, "floor_factor", 3.0),
+                         continuation=getattr(args, "continuation", "off"))
     log(f"{title}: {getattr(specimen, 'mesh_label', None) or ' x '.join(map(str, args.mesh))} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
@@ -93,7 +95,7 @@ def run(specimen, args, title):
         solver.set_micro(micro0)
         mean0 = {k: comm.allreduce(float(micro0[k].sum()), op=MPI.SUM) / n_gp for k in ("void_ratio", "coordination",
                                                                                         "rotation")}
-        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, correction=0.0,
+        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"), correction=0.0,
                      cuts=0, wall_seconds=0.0, **mean0)]
         specimen.accepted(solver, rows[0], acc_dev)
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
@@ -116,7 +118,7 @@ def run(specimen, args, title):
             micro = solver.micro
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, dem_work=rep.dem_work, residual=rep.residual,
-                       correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
+                       floor=rep.floor, correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
             for key in ("void_ratio", "coordination", "rotation"):
                 row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
             specimen.accepted(solver, row, acc_dev)
@@ -139,7 +141,8 @@ def run(specimen, args, title):
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
-            log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}, "
+            log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}"
+                + (" at its floor" if np.isfinite(rep.floor) else "") + ", "
                 f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s; "
                 f"{specimen.summary(row)}; about {left:.0f} s left", flush=True)
     except (NonConvergence, FarmError) as e:

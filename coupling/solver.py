@@ -14,6 +14,8 @@ import numpy as np
 from dolfinx import fem
 from mpi4py import MPI
 
+from yade_rve.exchange import dem_steps_for
+
 from . import voigt
 from .conditions import Boundaries, DirichletIncrements
 from .configuration import Configuration, Measures
@@ -109,7 +111,10 @@ class MultiscaleSolver(Measures):
 
     def predict(self, fraction):
         """The previous step's increment, scaled by the ratio of the prescribed increments (negative after a
-        reversal): in a steady loading path it is close to this one.  True if it was evaluated."""
+        reversal): in a steady loading path it is close to this one.  True if it was evaluated.
+
+        (Measured: extrapolating linearly from the step before as well costs more evaluations, not fewer:
+        the converged increments carry the RVEs' noise, which the extrapolation doubles.)"""
         drive = self.dirichlet.drive(fraction)
         # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
         prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
@@ -131,18 +136,26 @@ class MultiscaleSolver(Measures):
     def solve_correction(self):
         return self.linear.solve(self.ddu)
 
-    def apply_correction(self, omega, fraction):
-        """du += omega ddu; the correction relative to the load step's increment (this (sub)step's, scaled
-        to a whole step): the same displacement accuracy for every step, cut or not, all through the run
-        (the original code's ||du||/||u|| fades as the total displacement grows)."""
+    def correction_size(self, omega, fraction):
+        """The size omega ddu would have once added to du, relative to the load step's increment (this
+        (sub)step's, scaled to a whole step): the same displacement accuracy for every step, cut or not, all
+        through the run (the original code's ||du||/||u|| fades as the total displacement grows)."""
         size = self.linear.norm(self.ddu.x.array)
-        self.du.x.array[:] += omega * self.ddu.x.array
-        return omega * size * fraction / max(self.linear.norm(self.du.x.array), 1e-30)
+        return omega * size * fraction / max(self.linear.norm(self.du.x.array + omega * self.ddu.x.array), 1e-30)
 
-    def evaluate(self):
+    def apply_correction(self, omega, fraction):
+        """du += omega ddu; its correction_size."""
+        size = self.correction_size(omega, fraction)
+        self.du.x.array[:] += omega * self.ddu.x.array
+        return size
+
+    def evaluate(self, continued=False):
         """The RVEs at the current increment, stored as the material (reverted on failure); returns the
         progress note, or None, with nothing sent, if the increment's gradient is not finite or larger than
-        MAX_INCREMENT anywhere (a diverging iterate: the iteration failed, not the RVEs)."""
+        MAX_INCREMENT anywhere (a diverging iterate: the iteration failed, not the RVEs).
+
+        ``continued``: the RVEs deform their last trials on to it (a correction's DEM steps) instead of
+        restarting from the converged states (see yade_rve.exchange)."""
         dH = self.q.gradient(self.du)
         size = float(np.max(np.abs(dH), initial=0.0)) if np.all(np.isfinite(dH)) else np.inf
         size = self.comm.allreduce(size, op=MPI.MAX)
@@ -151,7 +164,7 @@ class MultiscaleSolver(Measures):
             return None
         self.timing["iterations"] += 1  # counts RVE evaluations
         try:
-            stress, tangent, info = self.farm.evaluate(dH)
+            stress, tangent, info = self.farm.evaluate(dH, continued=continued)
         except Exception:
             self.farm.revert()
             raise
@@ -159,8 +172,12 @@ class MultiscaleSolver(Measures):
         self._trial = (stress, tangent)
         steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
         self.timing["dem_steps"] += steps
-        self._trial_steps = steps
-        return f"DEM steps {steps:.0f}"
+        # what one evaluation from the converged states at this increment runs (+1: YADE's lag, see
+        # yade_rve.deformation), for the DEM work of the step if this trial is accepted
+        rate = getattr(self.farm, "strain_per_step", None)
+        self._trial_steps = steps if not continued else (self.comm.allreduce(
+            float(sum(dem_steps_for(d, rate) + 1 for d in dH)), op=MPI.SUM) if rate and steps > 0 else 0.0)
+        return f"DEM steps {steps:.0f}" + (" (continued)" if continued else "")
 
     def converged(self, fraction):
         self._last, self._last_steps = self._trial, self._trial_steps

@@ -174,13 +174,22 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
         demo("single_element.py", tmp_path / name, *size, "--strain-per-step",
              "2e-3", "--no-reference", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
+    if dim == 2:  # --continuation on: the iterations deform the trials on, by each farm alike
+        for name, opts in (("fork-c", []), ("batch-c", ["--backend", "batch"]), ("restore-c", ["--trials", "restore"])):
+            demo("single_element.py", tmp_path / name, *size, "--strain-per-step", "2e-3", "--no-reference",
+                 "--checkpoint-every", "0", "--continuation", "on", *opts)
+            runs[name] = read_csv(tmp_path / name / "response.csv")
+        c = runs["fork-c"]
+        assert c["iterations"][1:].min() >= 2 and np.all(c["dem_work"][1:] < 0.7 * runs["fork"]["dem_work"][1:])
     a = runs["fork"]
     assert a["iterations"][1:].min() >= 2  # every step restarted its RVEs from the converged states
-    for other in ("batch", "restore"):
-        tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
-        for col in a:
-            if col != "wall_seconds":
-                assert np.allclose(a[col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), (other, col)
+    for ref, others in (("fork", ("batch", "restore")), ("fork-c", ("batch-c", "restore-c"))):
+        for other in (others if ref in runs else ()):
+            tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
+            for col in runs[ref]:
+                if col != "wall_seconds":
+                    assert np.allclose(runs[ref][col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), \
+                        (other, col)
 
 
 @pytest.mark.slow
@@ -272,7 +281,7 @@ def test_two_ranks_give_the_serial_response(tmp_path, cache):
             continue
         # residual and correction are ratios of norms of nearly cancelling vectors: 1e-6
         tol = 1e-6 if col in ("residual", "correction") else 1e-8
-        assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12), col
+        assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12, equal_nan=True), col
 
 
 @pytest.mark.slow
@@ -284,7 +293,7 @@ def test_the_same_run_repeats_exactly(tmp_path, cache):
     a, b = read_csv(tmp_path / "a" / "response.csv"), read_csv(tmp_path / "b" / "response.csv")
     for col in a:
         if col != "wall_seconds":
-            assert np.array_equal(a[col], b[col]), col
+            assert np.array_equal(a[col], b[col], equal_nan=True), col
 
 
 # -- 3D -------------------------------------------------------------------------------------------------
@@ -365,6 +374,28 @@ def test_two_ranks_give_the_serial_3d_response(tmp_path, cache):
 
 
 # -- heterogeneous RVE fields ------------------------------------------------------------------------------
+
+def test_continuation_increments_compose_to_the_step_increment():
+    """A trial reached by dH1 deformed on by continuation_increment(dH2, dH1) has the cell of dH2."""
+    from yade_rve.exchange import continuation_increment
+    rng = np.random.default_rng(3)
+    for dim in (2, 3):
+        dH1, dH2 = 1e-3 * rng.normal(size=(2, dim, dim))
+        X = continuation_increment(dH2, dH1)
+        assert np.allclose((np.eye(dim) + X) @ (np.eye(dim) + dH1), np.eye(dim) + dH2, atol=1e-15)
+        assert np.max(np.abs(X)) < 2 * np.max(np.abs(dH2 - dH1))  # a correction's size, not the step's
+
+
+def test_newton_floor_needs_a_stalled_small_residual_and_a_converged_displacement():
+    from coupling.newton import NewtonOptions, at_floor
+    o = NewtonOptions(rtol=1e-2, utol=3e-2, floor_factor=3.0)
+    assert at_floor([1.30e-2, 1.28e-2], 1e-2, o)             # stalled, below 3 rtol, displacement converged
+    assert not at_floor([2.0e-2, 1.28e-2], 1e-2, o)          # still falling (by 36 %)
+    assert not at_floor([1.30e-2, 1.28e-2], 5e-2, o)         # the displacement still moves
+    assert not at_floor([3.2e-2, 3.1e-2], 1e-2, o)           # stalled above 3 rtol: a failure, not noise
+    assert not at_floor([1.28e-2], 1e-2, o)                  # one residual says nothing about a stall
+    assert not at_floor([1.30e-2, 1.28e-2], 1e-2, NewtonOptions(rtol=1e-2, floor_factor=0))
+
 
 def test_rve_field_assignment_depends_on_the_gauss_point_alone():
     """The packing of a Gauss point is drawn from (field seed, cell, point): the same for any partition or

@@ -39,7 +39,7 @@ def clean(tmp_path_factory, cache):
 def same(a, b, skip=("wall_seconds",)):
     for col in a:
         if col not in skip:
-            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12), col
+            assert np.allclose(a[col], b[col], rtol=1e-9, atol=1e-12, equal_nan=True), col
 
 
 @pytest.mark.slow
@@ -50,6 +50,22 @@ def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
     assert p.returncode == 0, p.stdout[-3000:]
     assert "restarting it from the saved states (+1 steps)" in p.stdout
     same(clean, read_csv(tmp_path / "o" / "response.csv"))
+
+
+@pytest.mark.slow
+def test_fault_in_a_continued_evaluation_is_recovered(tmp_path, cache):
+    """--continuation on: evaluation 10 of Gauss point (0, 1) is the second of step 3 (5 + 3 before it), a
+    continued one: the restarted worker replays step 2's chain of evaluations and step 3's first, then the
+    run goes on as if nothing happened."""
+    ref = tmp_path / "ref"
+    assert run(ref, "--continuation", "on").returncode == 0
+    p = run(tmp_path / "o", "--continuation", "on", fault="kill 0 1 10")
+    assert p.returncode == 0, p.stdout[-3000:]
+    assert "restarting it from the saved states (+1 steps)" in p.stdout
+    after = p.stdout[p.stdout.index("load step 3/3"):].split("restarting", 1)[1]
+    redone = [line for line in after.splitlines() if "iteration" in line][0]
+    assert "iteration 2:" in redone and "(continued)" in redone, redone  # the fault hit a continued evaluation
+    same(read_csv(ref / "response.csv"), read_csv(tmp_path / "o" / "response.csv"))
 
 
 @pytest.mark.slow
@@ -143,7 +159,7 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache, case):
         # order): compared to 1e-6, a thousandth of the Newton tolerance
         for col in a:
             if col not in ("wall_seconds", "correction", "residual"):
-                assert np.allclose(a[col], b[col], rtol=1e-6, atol=1e-12), col
+                assert np.allclose(a[col], b[col], rtol=1e-6, atol=1e-12, equal_nan=True), col
         return
     same(a, b, skip=("wall_seconds", "correction"))
 

@@ -5,11 +5,11 @@ integrates trsf <- (I + dt L) trsf), absorbs YADE's one-step lag of ``O.cell.vel
 discs the cell's spin (the skew part of L) while the cell turns, so that a rigid rotation leaves the
 stress objective; :func:`check_increment` fails loudly if a YADE build applies something else.
 """
-import math
 import time
 
 import numpy as np
 
+from .exchange import dem_steps_for  # noqa: F401  (the RVE's step count, shared with the coupling)
 from .yade_env import O, Matrix3, Vector3
 
 
@@ -62,9 +62,6 @@ def matrix_root(m, n, rtol=1e-17, max_terms=300):
     return out
 
 
-def dem_steps_for(dH, strain_per_step):
-    """Number of DEM steps so that no strain component grows faster than strain_per_step per step."""
-    return max(int(math.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
 
 
 _stepping = [0.0]  # seconds spent inside O.step() in this process

@@ -16,6 +16,10 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
   relaxation steps, unbalanced force ratio, error of the applied increment;
 * ``state`` (before the first load step): ``stress`` and Eq. 5 ``tangent`` of the converged
   states as they are, no DEM step;
+* ``continue`` (Newton iterations after the step's first evaluation, where the coupling asks for it):
+  ``dH`` is again the whole step's increment; each RVE deforms its last trial on to it by
+  :func:`continuation_increment` instead of restarting from the converged state (a few DEM steps
+  for a correction instead of the whole step's), with the same answer as ``evaluate``;
 * ``commit``: every RVE makes its last trial its converged state and returns
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
@@ -26,6 +30,8 @@ Python objects (dicts of numpy arrays) framed by an 8-byte little-endian length,
 """
 import pickle
 import struct
+
+import numpy as np
 
 TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
@@ -42,12 +48,28 @@ REQUESTS = {  # name -> (fields, what the answer's result is)
              "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation'"),
     "state": ((), "{gp: (stress, tangent)} of the converged states (no DEM step)"),
     "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (dim, dim) increment}"),
+    "continue": (("dH",), "{gp: (stress, tangent, info)}: each RVE's last trial deformed on to the step's "
+                          "increment dH = {gp: (dim, dim)} (continuation_increment)"),
     "commit": ((), "{gp: micro state}: the last trials become the converged states"),
     "revert": ((), "None: the trials are dropped"),
     "save": (("paths",), "None: converged states written to paths = {gp: .xml.bz2 path}"),
     "export": (("gps",), "{gp: scene string} of the converged states, which the worker forgets (migration)"),
     "quit": ((), "None, then the worker exits"),
 }
+
+
+def continuation_increment(dH, dH_trial):
+    """The increment X (dim x dim) that takes a trial reached by ``dH_trial`` on to the step's increment ``dH``
+    (both from the converged state): I + X = (I + dH) (I + dH_trial)^-1, relative to the trial's cell."""
+    dH, dH_trial = np.asarray(dH, dtype=float), np.asarray(dH_trial, dtype=float)
+    eye = np.eye(dH.shape[0])
+    return (eye + dH) @ np.linalg.inv(eye + dH_trial) - eye
+
+
+def dem_steps_for(dH, strain_per_step):
+    """DEM steps of the deformation by the increment ``dH``: no strain component grows faster than
+    ``strain_per_step`` per step, at least 2 (the RVE runs one more, YADE's lag: yade_rve.deformation)."""
+    return max(int(np.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
 
 
 def request(cmd, **fields):

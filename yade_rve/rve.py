@@ -15,7 +15,7 @@ import numpy as np
 from .yade_env import O, utils
 from . import homogenise
 from .deformation import _add_spin, _deform, _stepping, check_increment, dem_steps_for, relax, settle_cell_rate
-from .exchange import STEP_INFO_KEYS
+from .exchange import STEP_INFO_KEYS, continuation_increment
 from .files import atomic_path
 from .scenes import is_scene_string
 
@@ -100,13 +100,15 @@ class RVE:
             self._states = [b.state for b in O.bodies]
         return self._states
 
-    def apply(self, dH, steps=None):
+    def apply(self, dH, steps=None, continued=False):
         """Deform the converged state by dH; return (stress, tangent, step info dict) in the Voigt order.
 
         ``dH`` is the dim x dim displacement-gradient increment (full); the cell's
         deformation gradient changes exactly by I + dH (checked on ``O.cell.trsf``).
         ``steps`` overrides the number of DEM steps (default: from strain_per_step).
         The trial stays in the scene (its own scene with ``own_scene``) until commit().
+        ``continued``: deform the last trial on to dH instead (exchange.continuation_increment: a
+        correction's few DEM steps), the converged state untouched; needs a trial.
         """
         dH = np.asarray(dH, dtype=float)
         if dH.shape != (self.dim, self.dim):
@@ -114,13 +116,21 @@ class RVE:
         if not np.all(np.isfinite(dH)):
             raise ValueError(f"non-finite deformation increment {dH.tolist()}")
         t0 = time.perf_counter()
-        self._restore()
+        if continued:
+            if not self._has_trial:
+                raise RuntimeError("a continued evaluation needs a trial: call apply() first")
+            self._activate()
+            self._stop_spin()
+            inc = continuation_increment(dH, self._trial_dH)
+        else:
+            self._restore()
+            inc = dH
         self._pristine = False
         t1 = time.perf_counter()
         steps0, stepping0 = O.iter, _stepping[0]
-        ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
-        err, self._spin = _deform(dH, ns, self._body_states())
-        check_increment(err, dH, ns)
+        ns = int(steps) if steps else dem_steps_for(inc, self.strain_per_step)
+        err, self._spin = _deform(inc, ns, self._body_states())
+        check_increment(err, inc, ns)
         relax_steps = 0
         if self.relax_tol is not None:
             self._stop_spin()
@@ -133,7 +143,7 @@ class RVE:
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
-        self._has_trial, self._micro = True, None
+        self._has_trial, self._micro, self._trial_dH = True, None, dH
         return stress, tangent, info
 
     def commit(self):

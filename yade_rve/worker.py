@@ -63,7 +63,8 @@ class _Trial:
     """The forked process that holds one evaluation's trial states, seen from its holder."""
 
     def __init__(self, pid, orders, reports):
-        self.pid, self.orders, self.reports = pid, orders, reports
+        self.pid, self.reports = pid, reports
+        self.orders = os.fdopen(orders, "wb", buffering=0)
 
     def answered(self):
         """Wait until the trial process has sent its answer; False if it died first."""
@@ -72,8 +73,19 @@ class _Trial:
     def take_over(self):
         """Tell the trial process to commit and become the holder; True once it has taken over."""
         try:
-            os.write(self.orders, b"C")
+            self.orders.write(b"C")
             return os.read(self.reports, 1) == b"T"
+        except OSError:
+            return False
+
+    def forward(self, req):
+        """Hand the trial process a ``continue`` request (it answers on the exchange stream); False if it is
+        gone."""
+        from . import exchange
+        try:
+            self.orders.write(b"E")
+            exchange.send(self.orders, req)
+            return True
         except OSError:
             return False
 
@@ -86,7 +98,7 @@ class _Trial:
             os.kill(self.pid, signal.SIGKILL)
         except OSError:
             pass
-        os.close(self.orders)
+        self.orders.close()
         os.close(self.reports)
 
     def reap(self):
@@ -108,28 +120,39 @@ def _fork_trial():
     return False, _Trial(pid, orders_w, reports_r)
 
 
-def _await_order(pipes, rves):
+def _await_order(pipes, rves, answer, out):
     """In the trial process, after answering: exit unless told to commit (then return).
 
     While the coupling assembles, solves and the other workers finish, the trials are
-    settled ahead (spin off, micro states computed: a commit then only sends them)."""
+    settled ahead (spin off, micro states computed: a commit then only sends them).  A ``continue``
+    request forwarded by the holder (order E) deforms these trials on and is answered here."""
+    from . import exchange
     orders_r, reports_w = pipes
-    os.write(reports_w, b"R")
-    for r in rves:
-        r.settle()
-    if os.read(orders_r, 1) != b"C":
+    orders = os.fdopen(orders_r, "rb", buffering=0)
+    while True:
+        os.write(reports_w, b"R")
+        for r in rves:
+            r.settle()
+        order = orders.read(1)
+        if order != b"E":
+            break
+        req = exchange.receive(orders)
+        ans = answer(req)
+        exchange.send(out, ans)
+        if not ans["ok"]:
+            rves = []
+    if order != b"C":
         os._exit(0)
     os.write(reports_w, b"T")
-    os.close(orders_r)
+    orders.close()
     os.close(reports_w)
 
 
-def evaluate_one(rve, gp, dH, out):
-    """One RVE's evaluation for request ``evaluate`` (logged, so that a crash names its Gauss point).
-
-    ``out`` is the exchange stream; the tests wrap this function to inject faults."""
+def evaluate_one(rve, gp, dH, out, continued=False):
+    """One RVE's evaluation for request ``evaluate`` (``continue``: ``continued``), logged, so that a crash
+    names its Gauss point.  ``out`` is the exchange stream; the tests wrap this function to inject faults."""
     print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)
-    return rve.apply(dH)
+    return rve.apply(dH, continued=continued)
 
 
 def serve(trials="fork"):
@@ -176,6 +199,8 @@ def serve(trials="fork"):
         "load": load,
         "state": lambda req: {gp: r.converged_response() for gp, r in rves.items()},
         "evaluate": lambda req: {gp: evaluate_one(rves[gp], gp, dh, out) for gp, dh in req["dH"].items()},
+        "continue": lambda req: {gp: evaluate_one(rves[gp], gp, dh, out, continued=True)
+                                 for gp, dh in req["dH"].items()},
         "commit": lambda req: {gp: r.commit() for gp, r in rves.items()},
         "revert": revert,
         "save": save,
@@ -207,6 +232,10 @@ def serve(trials="fork"):
                 if trial.take_over():
                     os._exit(0)  # the trial process now holds the converged states and answers
                 os._exit(1)      # it died: so does this worker, and the coupling recovers it
+            if cmd == "continue":  # the trial process deforms its trials on and answers
+                if not (trial.forward(req) and trial.answered()):
+                    os._exit(1)
+                continue
             if cmd not in ("save", "state"):  # those only read the converged states
                 trial.discard()  # another evaluation, a revert or a change of RVEs: its trials are void
                 trial, discarded = None, trial
@@ -233,7 +262,7 @@ def serve(trials="fork"):
         try:  # in the trial process: answer, then wait to be discarded or to take over
             ans = answer(req)
             exchange.send(out, ans)
-            _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
+            _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [], answer, out)
         except BaseException:
             os._exit(1)
         exchange.send(out, answer(exchange.request("commit")))  # now the holder: the loop reads on

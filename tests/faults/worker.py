@@ -11,14 +11,14 @@ from yade_rve import worker  # noqa: E402
 real = worker.evaluate_one
 
 
-def evaluate_one(rve, gp, dH, out):
+def evaluate_one(rve, gp, dH, out, continued=False):
     print(f"evaluating {gp[0]} {gp[1]}", file=sys.stderr, flush=True)  # before the fault: names the culprit
     fault = faults.injected(gp)
     if fault == "garble":
         out.write(b"\x01" * 64)
         out.flush()
     faults.fire(fault)
-    result = real(rve, gp, dH, out)
+    result = real(rve, gp, dH, out, continued=continued)
     if fault == "nan":
         result = (result[0] * float("nan"),) + result[1:]
     return result

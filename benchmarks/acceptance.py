@@ -1,0 +1,112 @@
+"""The Newton loop's acceptance test and its levers: DEM work against the error, on one chart (issue 20).
+
+Case: biaxial compression, 4 x 8 Q1 elements, 128 RVEs of 400 discs (the paper's RVE), 40 steps of 0.1 % to
+4 % axial strain, past the peak, 2 cores, no reference / micro output / checkpoints.  The error of each
+variant is its global q/p against a tightly converged run of the same case (rtol 3e-3, utol 1e-2, no
+floor), RMS over the steps up to 2 % strain (before the band) and up to 4 % (past the peak, where one run
+of a single realisation is chaotic: read the second figure as a scatter, not a convergence).  DEM work:
+``dem_work_mean`` of timing.json, the DEM steps run over those of one evaluation of every RVE per step.
+
+Variants run here: the defaults (accepted when the residual is below rtol and the *pending* correction
+below utol, or when the residual has stalled at its floor below 3 x rtol: coupling.newton.at_floor), the
+floor off, utol 0.1, rtol 2e-2 with utol 0.1.  Rows carried from earlier runs of this session
+(``carried`` = the code they ran, not kept): the acceptance test before this change (the *last applied*
+correction below utol, no floor; commit 4c5e9fc), a Broyden secant update of each RVE's tangent, and a
+linearly extrapolated predictor.
+
+Usage: scripts/py benchmarks/acceptance.py [--only NAME ...]
+Writes benchmarks/results/acceptance.csv and acceptance.png (rows of --only are re-run, the others kept).
+"""
+import argparse
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import RESULTS, read_rows, run_demo, write_rows  # noqa: E402
+
+CASE = ["--mesh", 4, 8, "--particles", 400, "--steps", 40, "--strain-per-step", 1e-3]
+VARIANTS = {
+    "tight": ["--rtol", 3e-3, "--utol", 1e-2, "--floor-factor", 0],
+    "default": [],
+    "no floor": ["--floor-factor", 0],
+    "utol 0.1": ["--utol", 0.1],
+    "rtol 2e-2, utol 0.1": ["--rtol", 2e-2, "--utol", 0.1],
+}
+LIMITS = (0.02, 0.04)
+
+
+def qp_error(resp, ref, limit):
+    """RMS of the q/p difference over the steps with axial strain up to ``limit``, relative to the RMS q/p."""
+    n = min(len(resp["q"]), len(ref["q"]))
+    e = -np.asarray(ref["axial_strain"][:n])
+    m = (e > 0) & (e <= limit + 1e-9)
+    a, b = (np.asarray(r["q"][:n]) / np.asarray(r["p"][:n]) for r in (ref, resp))
+    return float(np.sqrt(np.mean((b[m] - a[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--only", nargs="*", default=None, help="variants to re-run (default: all)")
+    args = ap.parse_args()
+    old = {r["variant"]: r for r in read_rows("acceptance.csv")} if os.path.exists(
+        os.path.join(RESULTS, "acceptance.csv")) else {}
+    curves = {}
+    rows = []
+    with tempfile.TemporaryDirectory() as work:
+        for name, opts in VARIANTS.items():
+            if args.only is not None and name not in args.only and name in old and name != "tight":
+                continue
+            code, r, timing, _ = run_demo("biaxial", os.path.join(work, name.replace(" ", "_").replace(",", "")),
+                                          CASE + opts)
+            curves[name] = r
+            rows.append(dict(variant=name, options=" ".join(map(str, opts)), carried="",
+                             dem_work_mean=timing["dem_work_mean"], dem_work_max=timing["dem_work_max"],
+                             evaluations=timing["iterations"], wall_seconds=timing["wall_seconds"],
+                             cuts=float(np.sum(r["cuts"][1:])),
+                             floors=int(np.isfinite(np.asarray(r.get("floor", [np.nan]), dtype=float)).sum())))
+    ref = curves["tight"]
+    for row in rows:
+        for lim in LIMITS:
+            row[f"qp_rms_to_{lim:g}"] = qp_error(curves[row["variant"]], ref, lim)
+    for name, r in old.items():  # carried rows and the variants not re-run
+        if name not in curves:
+            rows.append(r)
+    for row in rows:
+        print(f"{row['variant']:>28}: DEM work {row['dem_work_mean']:.2f} (max {row['dem_work_max']:.1f}), "
+              f"q/p RMS error {100 * row['qp_rms_to_0.02']:.2f} % to 2 %, {100 * row['qp_rms_to_0.04']:.2f} % to 4 %"
+              + (f"  [carried: {row['carried']}]" if row.get("carried") else ""))
+    write_rows("acceptance.csv", rows)
+    chart(rows)
+
+
+def chart(rows):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, lim in zip(axes, LIMITS):
+        for r in rows:
+            if r["variant"] == "tight":
+                continue
+            mark = "s" if r.get("carried") else "o"
+            ax.plot(r["dem_work_mean"], 100 * r[f"qp_rms_to_{lim:g}"], mark, color="k" if r["variant"] == "default"
+                    else ("0.6" if r.get("carried") else "tab:blue"))
+            ax.annotate(r["variant"], (r["dem_work_mean"], 100 * r[f"qp_rms_to_{lim:g}"]), fontsize=7,
+                        xytext=(4, 3), textcoords="offset points")
+        ax.set_xlabel("DEM work per load step (evaluations of every RVE)")
+        ax.set_ylabel(f"q/p RMS error to {100 * lim:g} % strain (%)")
+        ax.set_title(("before the band" if lim < 0.03 else "past the peak (one realisation)"), fontsize=9)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Biaxial 4 x 8, 128 RVEs of 400 discs, against a tightly converged run "
+                 "(squares: earlier code, not kept)", fontsize=9)
+    fig.tight_layout()
+    path = os.path.join(RESULTS, "acceptance.png")
+    fig.savefig(path, dpi=110)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    main()
