@@ -9,10 +9,11 @@ of a single realisation is chaotic: read the second figure as a scatter, not a c
 
 Variants run here: the defaults (accepted when the residual is below rtol and the *pending* correction
 below utol, or when the residual has stalled at its floor below 3 x rtol: coupling.newton.at_floor), the
-floor off, utol 0.1, rtol 2e-2 with utol 0.1.  Rows carried from earlier runs of this session
-(``carried`` = the code they ran, not kept): the acceptance test before this change (the *last applied*
-correction below utol, no floor; commit 4c5e9fc), a Broyden secant update of each RVE's tangent, and a
-linearly extrapolated predictor.
+floor off, utol 0.1, rtol 2e-2 with utol 0.1, ``--continuation on`` (the iterations deform the RVEs'
+trials on instead of restarting them).  Rows carried from earlier runs (``carried`` = the code they ran,
+not kept): the acceptance test before this change (the *last applied* correction below utol, no floor;
+commit 4c5e9fc), a Broyden secant update of each RVE's tangent, a linearly extrapolated predictor, and
+continuation with a check of the accepted iterate from the converged states.
 
 Usage: scripts/py benchmarks/acceptance.py [--only NAME ...]
 Writes benchmarks/results/acceptance.csv and acceptance.png (rows of --only are re-run, the others kept).
@@ -34,6 +35,7 @@ VARIANTS = {
     "no floor": ["--floor-factor", 0],
     "utol 0.1": ["--utol", 0.1],
     "rtol 2e-2, utol 0.1": ["--rtol", 2e-2, "--utol", 0.1],
+    "continuation on": ["--continuation", "on"],
 }
 LIMITS = (0.02, 0.04)
 

@@ -15,7 +15,7 @@ def test_stress_controlled_run_reverses_at_the_amplitude(tmp_path, cache):
     log = run_py(DEMO, "--out", out, "--mesh", 2, 2, "--amplitude", 2e4, "--cycles", 1, "--strain-per-step", 2e-3,
                  "--no-micro", timeout=900)
     r = read_csv(out / "response.csv")
-    assert all(np.all(np.isfinite(v)) for v in r.values())
+    assert all(np.all(np.isfinite(v)) for k, v in r.items() if k != "floor")  # floor: NaN where none was met
     turns = np.where(np.diff(r["reversals"]) > 0)[0] + 1
     assert len(turns) == 2 and r["reversals"][-1] == 2 and turns[-1] == len(r["step"]) - 1
     tau = r["shear_stress"][turns]

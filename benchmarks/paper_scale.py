@@ -1,0 +1,119 @@
+"""The paper-scale biaxial run as a user runs it, against the committed earlier run (issue 20, floors 2 and 3).
+
+Runs ``demos/biaxial.py --paper`` (8 x 16 Q1, 512 RVEs of 400 discs, 100 steps of 0.1 %) with its default
+outputs (pure-DEM reference, micro output, pictures, checkpoints by wall time) for each variant named on
+the command line: ``default`` (no extra option) and ``continuation`` (``--continuation on``).  Each run's
+whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
+run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
+up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
+run's last accumulated deviatoric strain (the band, cell values in paper_scale_<variant>_band.csv) to
+paper_scale_runs.png.  The runs' response.csv are kept as paper_scale_<variant>.csv.
+
+Usage: scripts/py benchmarks/paper_scale.py default continuation      (about 15 to 30 minutes each)
+"""
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+
+VARIANTS = {"default": [], "continuation": ["--continuation", "on"]}
+
+
+def qp_error(resp, ref, limit):
+    """RMS of the q/p difference over the steps with axial strain up to ``limit``, relative to ref's RMS q/p."""
+    n = min(len(resp["q"]), len(ref["q"]))
+    e = -np.asarray(ref["axial_strain"][:n], dtype=float)
+    m = (e > 0) & (e <= limit + 1e-9)
+    a, b = (np.asarray(r["q"][:n], dtype=float) / np.asarray(r["p"][:n], dtype=float) for r in (ref, resp))
+    return float(np.sqrt(np.mean((b[m] - a[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
+
+
+def columns(rows):
+    return {k: np.array([r[k] for r in rows], dtype=float) for k in ("axial_strain", "volumetric_strain", "p", "q")}
+
+
+def main():
+    import json
+    import meshio
+    names = sys.argv[1:] or list(VARIANTS)
+    for n in names:
+        if n not in VARIANTS:
+            raise SystemExit(f"unknown variant {n!r}; choose from {', '.join(VARIANTS)}")
+    ref = columns(read_rows("paper_scale.csv"))
+    old = {r["variant"]: r for r in read_rows("paper_scale_runs.csv")} if os.path.exists(
+        os.path.join(RESULTS, "paper_scale_runs.csv")) else {}
+    with tempfile.TemporaryDirectory() as work:
+        for n in names:
+            out = os.path.join(work, n)
+            cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--paper", "--out", out, *VARIANTS[n]]
+            print("running", " ".join(cmd[1:]), flush=True)
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            wall = time.perf_counter() - t0
+            if p.returncode != 0:
+                raise SystemExit(f"{n} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+            shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n}.csv"))
+            timing = json.load(open(os.path.join(out, "timing.json")))
+            resp = columns(read_rows(f"paper_scale_{n}.csv"))
+            old[n] = dict(variant=n, options=" ".join(VARIANTS[n]), command_seconds=wall,
+                          run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
+                          evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
+                          dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),
+                          qp_rms_to_end=qp_error(resp, ref, 1.0))
+            print(old[n], flush=True)
+            with meshio.xdmf.TimeSeriesReader(os.path.join(out, "fields.xdmf")) as reader:
+                points, cells = reader.read_points_cells()
+                _, _, cd = reader.read_data(reader.num_steps - 1)
+            centres = points[cells[0].data][:, :, :2].mean(axis=1)
+            write_rows(f"paper_scale_{n}_band.csv", [dict(x=x, y=y, deviatoric_strain=float(e)) for (x, y), e in
+                                                     zip(centres, np.ravel(cd["deviatoric_strain"][0]))])
+    write_rows("paper_scale_runs.csv", list(old.values()))
+    chart(ref)
+
+
+def chart(ref):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{n}_band.csv"))]
+    fig = plt.figure(figsize=(11, 4.2))
+    ax1, ax2 = fig.add_subplot(1, 2 + len(names), 1), fig.add_subplot(1, 2 + len(names), 2)
+    curves = {"earlier run (9d881ea)": ref}
+    for n in VARIANTS:
+        path = os.path.join(RESULTS, f"paper_scale_{n}.csv")
+        if os.path.exists(path):
+            curves[n] = columns(read_rows(f"paper_scale_{n}.csv"))
+    for label, c in curves.items():
+        ax1.plot(-100 * c["axial_strain"], c["q"] / c["p"], label=label)
+        ax2.plot(-100 * c["axial_strain"], 100 * c["volumetric_strain"], label=label)
+    ax1.set_xlabel("axial strain (%)")
+    ax1.set_ylabel("q/p")
+    ax2.set_xlabel("axial strain (%)")
+    ax2.set_ylabel("volumetric strain (%, dilation +)")
+    ax1.legend(fontsize=7)
+    for i, n in enumerate(names):
+        ax = fig.add_subplot(1, 2 + len(names), 3 + i)
+        band = read_rows(f"paper_scale_{n}_band.csv")
+        c = np.array([[r["x"], r["y"]] for r in band])
+        s = np.array([r["deviatoric_strain"] for r in band])
+        ax.scatter(1e3 * c[:, 0], 1e3 * c[:, 1], c=s, s=22, marker="s", cmap="viridis")
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{n}: deviatoric strain\nat the last step", fontsize=8)
+    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs)", fontsize=9)
+    fig.tight_layout()
+    path = os.path.join(RESULTS, "paper_scale_runs.png")
+    fig.savefig(path, dpi=100)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    main()
