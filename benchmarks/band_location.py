@@ -81,15 +81,17 @@ def chart(fields):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(len(MATERIALS), len(LAYOUTS), figsize=(2.3 * len(LAYOUTS), 4.4 * len(MATERIALS)))
     for i, mat in enumerate(MATERIALS):
+        top = max(fields[mat, layout][1].max() for layout, _, _ in LAYOUTS)  # one colour scale per row
         for j, (layout, _, _) in enumerate(LAYOUTS):
             c, s = fields[mat, layout]
             ax = axes[i, j]
-            ax.scatter(1e3 * c[:, 0], 1e3 * c[:, 1], c=s, s=260, marker="s", cmap="viridis")
+            ax.scatter(1e3 * c[:, 0], 1e3 * c[:, 1], c=s, s=260, marker="s", cmap="viridis", vmin=0, vmax=top)
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_title(f"{mat}\n{layout}", fontsize=8)
-    fig.suptitle("accumulated deviatoric strain at 4 % axial strain (cell values)", fontsize=9)
+    fig.suptitle("accumulated deviatoric strain at 4 % axial strain (cell values; one colour scale per row)",
+                 fontsize=9)
     fig.tight_layout()
     path = os.path.join(RESULTS, "band_location.png")
     fig.savefig(path, dpi=100)

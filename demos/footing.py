@@ -23,7 +23,7 @@ from coupling.mesh_files import MeshError  # noqa: E402
 
 QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 QUICK_SIZES = (0.025, 0.15)   # m: element size at the footing and far from it
-PAPER_SIZES = (0.004, 0.02)   # about 2500 triangles, as the authors' footing.msh
+PAPER_SIZES = (0.005, 0.025)  # 2406 six-node triangles (measured), the authors' footing.msh has 2500
 
 
 def main(argv=None):
