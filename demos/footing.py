@@ -6,7 +6,7 @@ Steps: make the half-domain's mesh with gmsh (six-node triangles refined towards
 ``--settlement-per-step`` each step with the surcharge beside it; write response.csv (settlement, bearing
 pressure), fields.xdmf (the mechanism: accumulated deviatoric strain, void ratio, rotation), then the RVE's
 pure-DEM biaxial test and Prandtl's bearing capacity with its friction angle (bearing.json, response.png).
-``--paper``: the authors' mesh size (about 2500 triangles: 7500 RVEs) and 58 steps of 0.25 mm.
+``--paper``: the authors' mesh size (2406 triangles: 7218 RVEs; theirs has 2500) and 58 steps of 0.25 mm.
 """
 import os
 import sys
