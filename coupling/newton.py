@@ -28,8 +28,9 @@ class NonConvergence(RuntimeError):
 
 @dataclass
 class NewtonOptions:
-    """Tolerances: residual relative to the internal/reaction force scale, and the last displacement
-    correction relative to the load step's displacement increment (a sub-step's increment / its fraction)."""
+    """Tolerances: residual relative to the internal/reaction force scale, and the pending displacement
+    correction (the one that would follow the iterate) relative to the load step's displacement increment
+    (a sub-step's increment / its fraction)."""
     rtol: float = 1e-3
     utol: float = 3e-2
     max_iter: int = 15
@@ -39,7 +40,7 @@ class NewtonOptions:
     tangent_floor: float = 1e-3  # Jacobian regularisation, x the initial mean modulus (see set_material)
     continuation: str = "off"  # "on": the iterations after a step's first evaluation continue the RVEs'
     # trials (a correction's DEM steps) instead of restarting them from the converged states (measured:
-    # a third of the DEM work, q/p about 1 % lower before the peak: benchmarks/acceptance.py)
+    # a quarter to a third of the DEM work, q/p 1 to 1.5 % low before the peak: benchmarks/acceptance.py)
     floor_factor: float = 3.0  # accept a stalled residual up to this x rtol (its noise floor); 0: never
 
 

@@ -46,8 +46,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--utol", type=float, default=3e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
     ap.add_argument("--continuation", default="off", choices=["off", "on"],
                     help="Newton iterations after a step's first RVE evaluation: restart the RVEs from their "
-                         "converged states (off), or deform their trials on by the correction (on: a third "
-                         "of the DEM work, q/p about 1 %% lower before the peak, measured)")
+                         "converged states (off), or deform their trials on by the correction "
+                         "(on: a quarter to a third of the DEM work, q/p 1 to 1.5 %% low before the peak, measured)")
     ap.add_argument("--floor-factor", type=float, default=3.0,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
