@@ -26,7 +26,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import RESULTS, read_rows, run_demo, write_rows  # noqa: E402
+from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
 
 CASE = ["--mesh", 4, 8, "--particles", 400, "--steps", 40, "--strain-per-step", 1e-3]
 VARIANTS = {
@@ -38,15 +38,6 @@ VARIANTS = {
     "continuation on": ["--continuation", "on"],
 }
 LIMITS = (0.02, 0.04)
-
-
-def qp_error(resp, ref, limit):
-    """RMS of the q/p difference over the steps with axial strain up to ``limit``, relative to the RMS q/p."""
-    n = min(len(resp["q"]), len(ref["q"]))
-    e = -np.asarray(ref["axial_strain"][:n])
-    m = (e > 0) & (e <= limit + 1e-9)
-    a, b = (np.asarray(r["q"][:n]) / np.asarray(r["p"][:n]) for r in (ref, resp))
-    return float(np.sqrt(np.mean((b[m] - a[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
 
 
 def main():
@@ -104,10 +95,7 @@ def chart(rows):
         ax.grid(alpha=0.3)
     fig.suptitle("Biaxial 4 x 8, 128 RVEs of 400 discs, against a tightly converged run "
                  "(squares: earlier code, not kept)", fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(RESULTS, "acceptance.png")
-    fig.savefig(path, dpi=110)
-    print("wrote", path)
+    write_figure(fig, "acceptance.png", dpi=110)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, write_rows  # noqa: E402
+from runner import PY, ROOT, write_figure, write_rows  # noqa: E402
 
 CASE = ["--mesh", 4, 8, "--particles", 100, "--steps", 32, "--strain-per-step", 1.25e-3]
 MATERIALS = {"one packing": [], "field of 8 packings": ["--rve-field", 8]}
@@ -92,10 +92,7 @@ def chart(fields):
             ax.set_title(f"{mat}\n{layout}", fontsize=8)
     fig.suptitle("accumulated deviatoric strain at 4 % axial strain (cell values; one colour scale per row)",
                  fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(RESULTS, "band_location.png")
-    fig.savefig(path, dpi=100)
-    print("wrote", path)
+    write_figure(fig, "band_location.png")
 
 
 if __name__ == "__main__":

@@ -21,18 +21,9 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, qp_error, read_rows, write_figure, write_rows  # noqa: E402
 
 VARIANTS = {"default": [], "continuation": ["--continuation", "on"]}
-
-
-def qp_error(resp, ref, limit):
-    """RMS of the q/p difference over the steps with axial strain up to ``limit``, relative to ref's RMS q/p."""
-    n = min(len(resp["q"]), len(ref["q"]))
-    e = -np.asarray(ref["axial_strain"][:n], dtype=float)
-    m = (e > 0) & (e <= limit + 1e-9)
-    a, b = (np.asarray(r["q"][:n], dtype=float) / np.asarray(r["p"][:n], dtype=float) for r in (ref, resp))
-    return float(np.sqrt(np.mean((b[m] - a[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
 
 
 def columns(rows):
@@ -109,10 +100,7 @@ def chart(ref):
         ax.set_yticks([])
         ax.set_title(f"{n}: deviatoric strain\nat the last step", fontsize=8)
     fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs)", fontsize=9)
-    fig.tight_layout()
-    path = os.path.join(RESULTS, "paper_scale_runs.png")
-    fig.savefig(path, dpi=100)
-    print("wrote", path)
+    write_figure(fig, "paper_scale_runs.png")
 
 
 if __name__ == "__main__":

@@ -48,6 +48,26 @@ def write_rows(name, rows):
     return path
 
 
+def write_figure(fig, name, dpi=100):
+    """Lay out and save the matplotlib figure ``fig`` as benchmarks/results/<name>; return the path."""
+    fig.tight_layout()
+    path = os.path.join(RESULTS, name)
+    fig.savefig(path, dpi=dpi)
+    print("wrote", path)
+    return path
+
+
+def qp_error(resp, ref, limit):
+    """RMS of the q/p difference between the responses ``resp`` and ``ref`` (columns axial_strain, q, p) over
+    the steps with axial strain (compression) up to ``limit``, relative to ref's RMS q/p there."""
+    import numpy as np
+    n = min(len(resp["q"]), len(ref["q"]))
+    e = -np.asarray(ref["axial_strain"][:n], dtype=float)
+    m = (e > 0) & (e <= limit + 1e-9)
+    a, b = (np.asarray(r["q"][:n], dtype=float) / np.asarray(r["p"][:n], dtype=float) for r in (ref, resp))
+    return float(np.sqrt(np.mean((b[m] - a[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
+
+
 def read_rows(name):
     """Rows of benchmarks/results/<name> (numbers as floats where they parse)."""
     def conv(v):

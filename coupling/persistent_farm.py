@@ -230,9 +230,9 @@ class PersistentFarm:
         cmd = "continue" if continued else "evaluate"
         step_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
         last = pool.chain[-1][1] if continued else None
-        for k, d in step_dH.items():  # the DEM steps asked for (yade_rve.deformation.dem_steps_for)
+        for k, d in step_dH.items():  # the DEM steps asked for
             inc = exchange.continuation_increment(d, last[k]) if continued else d
-            pool.asked[k] = max(np.ceil(np.max(np.abs(inc)) / self.strain_per_step), 2.0)
+            pool.asked[k] = float(exchange.dem_steps_for(inc, self.strain_per_step))
         pool.chain = (pool.chain if continued else []) + [(cmd, step_dH)]
         res = {}
         for part in pool.all({w: exchange.request(cmd, dH=d) for w, d in self._by_worker(list(dH)).items()},

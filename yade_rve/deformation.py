@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 
-from .exchange import dem_steps_for  # noqa: F401  (the RVE's step count, shared with the coupling)
 from .yade_env import O, Matrix3, Vector3
 
 
@@ -60,8 +59,6 @@ def matrix_root(m, n, rtol=1e-17, max_terms=300):
         if np.max(np.abs(p)) <= rtol * size:
             break
     return out
-
-
 
 
 _stepping = [0.0]  # seconds spent inside O.step() in this process

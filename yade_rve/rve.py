@@ -14,8 +14,8 @@ import numpy as np
 
 from .yade_env import O, utils
 from . import homogenise
-from .deformation import _add_spin, _deform, _stepping, check_increment, dem_steps_for, relax, settle_cell_rate
-from .exchange import STEP_INFO_KEYS, continuation_increment
+from .deformation import _add_spin, _deform, _stepping, check_increment, relax, settle_cell_rate
+from .exchange import STEP_INFO_KEYS, continuation_increment, dem_steps_for
 from .files import atomic_path
 from .scenes import is_scene_string
 
