@@ -2,7 +2,8 @@
 
 Runs ``demos/biaxial.py --paper`` (8 x 16 Q1, 512 RVEs of 400 discs, 100 steps of 0.1 %) with its default
 outputs (pure-DEM reference, micro output, pictures, checkpoints by wall time) for each variant named on
-the command line: ``default`` (no extra option) and ``continuation`` (``--continuation on``).  Each run's
+the command line: ``default`` (no extra option), ``continuation`` (``--continuation on``) and
+``"continuation 3"`` (``--continuation 3``: three restarts per step, then continued iterations).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
@@ -23,7 +24,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, write_figure, write_rows  # noqa: E402
 
-VARIANTS = {"default": [], "continuation": ["--continuation", "on"]}
+VARIANTS = {"default": [], "continuation": ["--continuation", "on"], "continuation 3": ["--continuation", "3"]}
 
 
 def columns(rows):
@@ -50,9 +51,9 @@ def main():
             wall = time.perf_counter() - t0
             if p.returncode != 0:
                 raise SystemExit(f"{n} failed ({p.returncode}):\n{p.stdout[-3000:]}")
-            shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n}.csv"))
+            shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
-            resp = columns(read_rows(f"paper_scale_{n}.csv"))
+            resp = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
             old[n] = dict(variant=n, options=" ".join(VARIANTS[n]), command_seconds=wall,
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
@@ -63,7 +64,7 @@ def main():
                 points, cells = reader.read_points_cells()
                 _, _, cd = reader.read_data(reader.num_steps - 1)
             centres = points[cells[0].data][:, :, :2].mean(axis=1)
-            write_rows(f"paper_scale_{n}_band.csv", [dict(x=x, y=y, deviatoric_strain=float(e)) for (x, y), e in
+            write_rows(f"paper_scale_{n.replace(' ', '_')}_band.csv", [dict(x=x, y=y, deviatoric_strain=float(e)) for (x, y), e in
                                                      zip(centres, np.ravel(cd["deviatoric_strain"][0]))])
     write_rows("paper_scale_runs.csv", list(old.values()))
     chart(ref)
@@ -73,14 +74,14 @@ def chart(ref):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{n}_band.csv"))]
+    names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}_band.csv"))]
     fig = plt.figure(figsize=(11, 4.2))
     ax1, ax2 = fig.add_subplot(1, 2 + len(names), 1), fig.add_subplot(1, 2 + len(names), 2)
     curves = {"earlier run (9d881ea)": ref}
     for n in VARIANTS:
-        path = os.path.join(RESULTS, f"paper_scale_{n}.csv")
+        path = os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv")
         if os.path.exists(path):
-            curves[n] = columns(read_rows(f"paper_scale_{n}.csv"))
+            curves[n] = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
     for label, c in curves.items():
         ax1.plot(-100 * c["axial_strain"], c["q"] / c["p"], label=label)
         ax2.plot(-100 * c["axial_strain"], 100 * c["volumetric_strain"], label=label)
@@ -91,7 +92,7 @@ def chart(ref):
     ax1.legend(fontsize=7)
     for i, n in enumerate(names):
         ax = fig.add_subplot(1, 2 + len(names), 3 + i)
-        band = read_rows(f"paper_scale_{n}_band.csv")
+        band = read_rows(f"paper_scale_{n.replace(' ', '_')}_band.csv")
         c = np.array([[r["x"], r["y"]] for r in band])
         s = np.array([r["deviatoric_strain"] for r in band])
         ax.scatter(1e3 * c[:, 0], 1e3 * c[:, 1], c=s, s=22, marker="s", cmap="viridis")

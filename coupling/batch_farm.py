@@ -13,6 +13,14 @@ from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
 from .farms import MAX_FAILURES, FarmError, batch_job_script, finite, gp_key, worker_env
 
 
+def padded3(d):
+    """A dim x dim increment padded to 3 x 3 with zeros (a job takes its RVE's dim x dim part)."""
+    out = np.zeros((3, 3))
+    n = np.shape(d)[0]
+    out[:n, :n] = d
+    return out
+
+
 class BatchFarm:
     """One ``yade-batch`` job per Gauss point per evaluation; states live as .xml.bz2 files.
 
@@ -28,7 +36,7 @@ class BatchFarm:
         self.jobs = max(1, int(workers))
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
         self.dirs = {n: os.path.join(os.path.abspath(work_dir), n)
-                     for n in ("states", "trial", "continued", "results", "logs")}
+                     for n in ("states", "trial", "results", "logs")}
         for d in self.dirs.values():
             os.makedirs(d, exist_ok=True)
         for k in self.keys:
@@ -74,15 +82,13 @@ class BatchFarm:
                 np.array([results[k]["tangent"] for k in self.keys]))
 
     def evaluate(self, dH, continued=False):
-        """``continued``: each job deforms the last trial (moved to ``continued/``) on to dH."""
+        """``continued``: each job runs its converged state along the step's first increment (the last
+        evaluation not continued) to the branch point of its tail, then on to dH (yade_rve.rve.RVE.apply)."""
         t0 = time.perf_counter()
         step_dH = {k: np.asarray(d) for k, d in zip(self.keys, dH)}
-        if continued:
-            for k in self.keys:
-                os.replace(self._path("trial", k), self._path("continued", k))
-            jobs = {k: exchange.continuation_increment(step_dH[k], self._trial_dH[k]) for k in self.keys}
-        self._trial_dH = step_dH
-        results = self._results(jobs if continued else step_dH, "evaluate", "continued" if continued else "states")
+        if not continued:
+            self._first_dH = step_dH
+        results = self._results(step_dH, "continue" if continued else "evaluate")
         stress = np.array([results[k]["stress"] for k in self.keys])
         tangent = np.array([results[k]["tangent"] for k in self.keys])
         info = np.array([results[k]["info"] for k in self.keys])
@@ -106,14 +112,13 @@ class BatchFarm:
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
             f.write("description state trial result " + " ".join(f"dh{i}{j}" for i in range(3) for j in range(3))
-                    + " rate relax mode\n")
-            for k in keys:  # dH padded to 3 x 3 with zeros (the job takes its RVE's dim x dim part)
-                padded = np.zeros((3, 3))
-                d = np.shape(dH[k])[0]
-                padded[:d, :d] = dH[k]
+                    + " " + " ".join(f"fh{i}{j}" for i in range(3) for j in range(3)) + " rate relax mode\n")
+            for k in keys:  # dH (and a continued job's first increment) padded to 3 x 3 with zeros
+                first = self._first_dH[k] if mode == "continue" else np.zeros((3, 3))
                 f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path(source, k)),
                                   repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
-                                 + [repr(float(x)) for x in padded.ravel()]
+                                 + [repr(float(x)) for x in padded3(dH[k]).ravel()]
+                                 + [repr(float(x)) for x in padded3(first).ravel()]
                                  + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")
         cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
                os.path.join(self.dirs["logs"], "job.@.log"), table,

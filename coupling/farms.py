@@ -68,18 +68,20 @@ def finite(stress, tangent):
 
 
 def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5",
-              trials="fork", dim=2):
+              trials="fork", dim=2, continuation=True):
     """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps`` of a ``dim``-D problem
     (the RVEs' own dimension; the elastic test double needs it told).
 
     ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend;
-    ``trials`` (persistent backend) is how iterations restart from the converged states."""
+    ``trials`` (persistent backend) is how iterations restart from the converged states; ``continuation``:
+    the Newton loop will ask for continued evaluations (the fork workers then hold each step's branch point)."""
     if tangent != "eq5" and backend != "persistent":
         raise ValueError(f"tangent {tangent!r} needs the persistent backend, not {backend!r}")
     if backend == "persistent":
         from .persistent_farm import PersistentFarm
         return PersistentFarm(gps, rve_states, workers, strain_per_step, relax_tol,
-                              log_dir=os.path.join(work_dir, "logs"), tangent=tangent, trials=trials)
+                              log_dir=os.path.join(work_dir, "logs"), tangent=tangent, trials=trials,
+                              continuation=continuation)
     if backend == "batch":
         from .batch_farm import BatchFarm
         return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir)

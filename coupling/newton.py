@@ -38,10 +38,28 @@ class NewtonOptions:
     acceleration: str = "aitken"  # "aitken" (Irons-Tuck relaxation of the corrections) or "none"
     predictor: bool = True  # start each step from the previous step's increment (one extra RVE evaluation)
     tangent_floor: float = 1e-3  # Jacobian regularisation, x the initial mean modulus (see set_material)
-    continuation: str = "off"  # "on": the iterations after a step's first evaluation continue the RVEs'
-    # trials (a correction's DEM steps) instead of restarting them from the converged states (measured:
-    # a quarter to a third of the DEM work, q/p 1 to 1.5 % low before the peak: benchmarks/acceptance.py)
+    continuation: str = "on"  # "on" or "N": the iterations after a step's first (N) evaluations re-run the tail
+    # of that evaluation towards the corrected increment instead of restarting the RVEs from their converged
+    # states; "off": restart (see continue_after; measured in benchmarks/acceptance.py)
     floor_factor: float = 3.0  # accept a stalled residual up to this x rtol (its noise floor); 0: never
+
+
+def continue_after(continuation):
+    """The evaluations of a (sub)step from the converged states after which its iterations are continued
+    evaluations (yade_rve.rve.RVE.apply: the last quarter of the last evaluation's DEM path run again towards
+    the corrected increment), for the option ``continuation``: "off" (never: None), "on" (after the first, 1)
+    or a count "N"."""
+    if continuation in (None, "off"):
+        return None
+    if continuation == "on":
+        return 1
+    try:
+        n = int(continuation)
+    except (TypeError, ValueError):
+        n = 0
+    if n < 1 or str(n) != str(continuation).strip():
+        raise ValueError(f"continuation must be 'off', 'on' or a count of evaluations >= 1, got {continuation!r}")
+    return n
 
 
 def at_floor(residuals, correction, options):
@@ -96,8 +114,10 @@ class NewtonLoop:
         An evaluated iterate is accepted when its residual is below rtol and the correction that would follow
         it is below utol (the remaining error estimated before, not after, one more RVE evaluation), or when
         its residual has reached its floor (:func:`at_floor`; ``floor`` is then that residual, else NaN).
-        With ``continuation`` "on" the iterations after the first evaluation continue the RVEs' trials."""
+        With ``continuation`` "on" (or "N") the iterations after the first (N) evaluations continue the RVEs'
+        trials (:func:`continue_after`)."""
         opt, sys_ = self.options, self.system
+        after = continue_after(opt.continuation)
         sys_.start(fraction)
         prev, omega = None, 1.0
         evals = 1 if opt.predictor and sys_.predict(fraction) else 0
@@ -123,7 +143,7 @@ class NewtonLoop:
                 return False, evals, last, float("nan")
             omega, prev = new_omega, new_prev
             corr = sys_.apply_correction(omega, fraction)
-            continued = opt.continuation == "on" and evals > 0
+            continued = after is not None and evals >= after
             evals += 1
             note = sys_.evaluate(continued=continued)
             if note is None:

@@ -179,11 +179,11 @@ class PersistentFarm:
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5", trials="fork"):
+                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5", trials="fork", continuation=True):
         if trials not in TRIALS:
             raise ValueError(f"trials must be one of {TRIALS}, got {trials!r}")
         self.gps = np.asarray(gps)
-        self.tangent = tangent
+        self.tangent, self.continuation = tangent, bool(continuation)
         self.keys = [gp_key(g) for g in self.gps]
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
         self.rebalance_enabled = rebalance
@@ -200,7 +200,7 @@ class PersistentFarm:
     def _load_message(self, rves):
         """The worker request that loads ``rves`` {gp: path or scene string} with this farm's settings."""
         return exchange.request("load", rves=rves, strain_per_step=self.strain_per_step, relax_tol=self.relax_tol,
-                                tangent=self.tangent)
+                                tangent=self.tangent, continuation=self.continuation)
 
     def _to_all(self, cmd, kind=None, **fields):
         """The same request to every worker; {gp: result} merged over the workers."""
@@ -229,10 +229,8 @@ class PersistentFarm:
         t0, pool = time.perf_counter(), self.pool
         cmd = "continue" if continued else "evaluate"
         step_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
-        last = pool.chain[-1][1] if continued else None
-        for k, d in step_dH.items():  # the DEM steps asked for
-            inc = exchange.continuation_increment(d, last[k]) if continued else d
-            pool.asked[k] = float(exchange.dem_steps_for(inc, self.strain_per_step))
+        for k, d in step_dH.items():  # the DEM steps asked for (at most; a continued one runs a tail of them)
+            pool.asked[k] = float(exchange.dem_steps_for(d, self.strain_per_step))
         pool.chain = (pool.chain if continued else []) + [(cmd, step_dH)]
         res = {}
         for part in pool.all({w: exchange.request(cmd, dH=d) for w, d in self._by_worker(list(dH)).items()},

@@ -18,7 +18,7 @@ from mpi4py import MPI
 from yade_rve.files import atomic_write_text
 
 from .farms import FarmError, make_farm
-from .newton import NewtonOptions, NonConvergence
+from .newton import NewtonOptions, NonConvergence, continue_after
 from .outputs import FieldWriter, cell_fields, micro_output, versions, write_response
 from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
@@ -55,7 +55,8 @@ def run(specimen, args, title):
         else:
             states = field_states(gps, rves, args.rve_field_seed) if len(rves) > 1 else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
-                         tangent=args.tangent, trials=args.trials, dim=specimen.dim)
+                         tangent=args.tangent, trials=args.trials, dim=specimen.dim,
+                         continuation=continue_after(getattr(args, "continuation", "off")) is not None)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration,

@@ -174,20 +174,22 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
         demo("single_element.py", tmp_path / name, *size, "--strain-per-step",
              "2e-3", "--no-reference", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
-    if dim == 2:  # --continuation on: the iterations deform the trials on, by each farm alike
-        for name, opts in (("fork-c", []), ("batch-c", ["--backend", "batch"]), ("restore-c", ["--trials", "restore"])):
+    if dim == 2:  # --continuation off: every iteration restarts the RVEs from their converged states
+        for name, opts in (("fork-off", []), ("batch-off", ["--backend", "batch"]),
+                           ("restore-off", ["--trials", "restore"])):
             demo("single_element.py", tmp_path / name, *size, "--strain-per-step", "2e-3", "--no-reference",
-                 "--checkpoint-every", "0", "--continuation", "on", *opts)
+                 "--checkpoint-every", "0", "--continuation", "off", *opts)
             runs[name] = read_csv(tmp_path / name / "response.csv")
-        c = runs["fork-c"]
-        assert c["iterations"][1:].min() >= 2 and np.all(c["dem_work"][1:] < 0.7 * runs["fork"]["dem_work"][1:])
-    a = runs["fork"]
-    assert a["iterations"][1:].min() >= 2  # every step restarted its RVEs from the converged states
+        off = runs["fork-off"]
+        assert off["iterations"][1:].min() >= 2
+        # continued evaluations re-run a quarter of the step's DEM path where the fork workers hold its branch
+        # point; the restore trials and yade-batch jobs run it from the converged states (the same answers)
+        assert np.all(runs["fork"]["dem_work"][1:] < 0.7 * off["dem_work"][1:])
     for ref, others in (("fork", ("batch", "restore")), ("fork-c", ("batch-c", "restore-c"))):
         for other in (others if ref in runs else ()):
             tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
-            for col in runs[ref]:
-                if col != "wall_seconds":
+            for col in runs[ref]:  # (continued: only the fork workers save DEM work)
+                if col != "wall_seconds" and not (col == "dem_work" and ref == "fork"):
                     assert np.allclose(runs[ref][col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), \
                         (other, col)
 
@@ -375,15 +377,12 @@ def test_two_ranks_give_the_serial_3d_response(tmp_path, cache):
 
 # -- heterogeneous RVE fields ------------------------------------------------------------------------------
 
-def test_continuation_increments_compose_to_the_step_increment():
-    """A trial reached by dH1 deformed on by continuation_increment(dH2, dH1) has the cell of dH2."""
-    from yade_rve.exchange import continuation_increment
-    rng = np.random.default_rng(3)
-    for dim in (2, 3):
-        dH1, dH2 = 1e-3 * rng.normal(size=(2, dim, dim))
-        X = continuation_increment(dH2, dH1)
-        assert np.allclose((np.eye(dim) + X) @ (np.eye(dim) + dH1), np.eye(dim) + dH2, atol=1e-15)
-        assert np.max(np.abs(X)) < 2 * np.max(np.abs(dH2 - dH1))  # a correction's size, not the step's
+def test_continuation_option_counts_the_restarts_before_the_continued_evaluations():
+    from coupling.newton import continue_after
+    assert [continue_after(c) for c in ("off", "on", "1", "3")] == [None, 1, 1, 3]
+    for bad in ("0", "-2", "2.5", "x", ""):
+        with pytest.raises(ValueError, match="continuation"):
+            continue_after(bad)
 
 
 def test_newton_floor_needs_a_stalled_small_residual_and_a_converged_displacement():

@@ -54,9 +54,9 @@ def test_persistent_worker_fault_is_recovered(tmp_path, clean, kind):
 
 @pytest.mark.slow
 def test_fault_in_a_continued_evaluation_is_recovered(tmp_path, cache):
-    """--continuation on: evaluation 10 of Gauss point (0, 1) is the second of step 3 (5 + 3 before it), a
-    continued one: the restarted worker replays step 2's chain of evaluations and step 3's first, then the
-    run goes on as if nothing happened."""
+    """--continuation on (the default): evaluation 10 of Gauss point (0, 1) is a continued one of step 3 (its
+    third): the restarted worker replays step 2's chain of evaluations and step 3's first two (the branch
+    point its fork holds again), then the run goes on as if nothing happened."""
     ref = tmp_path / "ref"
     assert run(ref, "--continuation", "on").returncode == 0
     p = run(tmp_path / "o", "--continuation", "on", fault="kill 0 1 10")
@@ -64,7 +64,7 @@ def test_fault_in_a_continued_evaluation_is_recovered(tmp_path, cache):
     assert "restarting it from the saved states (+1 steps)" in p.stdout
     after = p.stdout[p.stdout.index("load step 3/3"):].split("restarting", 1)[1]
     redone = [line for line in after.splitlines() if "iteration" in line][0]
-    assert "iteration 2:" in redone and "(continued)" in redone, redone  # the fault hit a continued evaluation
+    assert "iteration 3:" in redone and "(continued)" in redone, redone  # the fault hit a continued evaluation
     same(read_csv(ref / "response.csv"), read_csv(tmp_path / "o" / "response.csv"))
 
 

@@ -53,6 +53,17 @@ def test_increment_is_applied_exactly_and_repeatably(checks):
     assert r["bit_identical"]
 
 
+def test_continued_evaluation_runs_the_tail_again_without_the_pause_that_relaxes(checks):
+    """The continued evaluation of a step (its trial along 0.97 dH, the tail re-run towards dH) gives the
+    restart's q/p along dH within 0.1 %; pausing the trial for 3 DEM steps, as a correction applied after it
+    would, relaxes q/p by more than 0.25 % (measured 0.48 %; 0.02 % for the tail)."""
+    r = checks[0]
+    assert abs(r["continued_qp_change"]) < 1e-3, r["continued_qp_change"]
+    assert r["paused_qp_change"] < -2.5e-3, r["paused_qp_change"]
+    assert r["continued_increment_error"] < 1e-12
+    assert r["continued_same_increment_is_the_restart"]
+
+
 def test_rotation_is_objective(checks):
     assert checks[0]["rotation_error"] < 1e-6
 

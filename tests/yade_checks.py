@@ -119,6 +119,28 @@ def main(work):
     trial.commit()
     r["trial_tangent_keeps_trial"] = bool(np.array_equal(st, sd) and np.array_equal(current_stress(trial), sd))
 
+    # continued evaluations (RVE.apply continued): the tail of a trial along 0.97 dH re-run towards dH gives
+    # the stress of the restart along dH; a trial that pauses instead (3 DEM steps at zero rate, as a
+    # correction applied after the trial would) relaxes.  Five loading steps first, into the plastic range.
+    bi = np.array([[3e-4, 0], [0, -1e-3]])
+    loaded = RVE(big)
+    for _ in range(5):
+        loaded.apply(bi)
+        loaded.commit()
+    qp = lambda v: 2 * np.hypot((v[0] - v[1]) / 2, v[2]) / -(v[0] + v[1]) * 2  # noqa: E731
+    restart = loaded.apply(bi)[0]
+    deformation._deform(np.zeros((2, 2)), 2, loaded._body_states())
+    paused = homogenise.stress_and_tangent()[0]
+    loaded.revert()
+    loaded.apply(0.97 * bi)
+    cont, _, ci = loaded.apply(bi, continued=True)
+    r["continued_qp_change"] = float(qp(cont) / qp(restart) - 1)
+    r["paused_qp_change"] = float(qp(paused) / qp(restart) - 1)
+    r["continued_increment_error"] = ci["increment_error"]
+    loaded.revert()
+    loaded.apply(bi)
+    r["continued_same_increment_is_the_restart"] = bool(np.array_equal(loaded.apply(bi, continued=True)[0], restart))
+
     # a scene saved with a cell rate still pending (as the original authors' prepareRVE.py leaves it): the RVE
     # consumes it on loading, so that an increment is then applied exactly
     from yade_rve.yade_env import Matrix3

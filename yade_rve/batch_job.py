@@ -5,7 +5,8 @@ Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
 ``result`` (.npz with stress, tangent, info and micro state), the increment
 ``dh00 ... dh22`` (d(du)/dx padded to 3 x 3 with zeros, see :mod:`yade_rve.exchange`), ``rate``
 (strain per DEM step), ``relax`` (unbalanced-force tolerance or None) and ``mode``:
-``evaluate``, or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
+``evaluate``; ``continue``, a continued evaluation of the step whose first increment is ``fh00 ... fh22``
+(RVE.apply); or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
 step, no trial file; info zero).
 Outputs are written atomically, so a crashed job leaves no partial result.
 """
@@ -18,6 +19,7 @@ import numpy as np  # noqa: E402
 from yade import utils  # noqa: E402
 
 utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
+                          **{f"fh{i}{j}": 0.0 for i in range(3) for j in range(3)},
                           rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
 from yade.params import table  # noqa: E402
 
@@ -32,8 +34,12 @@ if table.mode == "state":
     info = dict.fromkeys(STEP_INFO_KEYS, 0.0)
     micro = homogenise.micro_state(dim=rve.dim)
 else:
-    dH = np.array([[getattr(table, f"dh{i}{j}") for j in range(3)] for i in range(3)])
-    stress, tangent, info = rve.apply(dH[: rve.dim, : rve.dim])
+    dH, first = (np.array([[getattr(table, f"{c}{i}{j}") for j in range(3)] for i in range(3)])[: rve.dim, : rve.dim]
+                 for c in ("dh", "fh"))
+    if table.mode == "continue":
+        stress, tangent, info = rve.apply(dH, continued=True, first=first)
+    else:
+        stress, tangent, info = rve.apply(dH)
     micro = rve.commit()  # the trial becomes this process's converged state, saved as the trial file
     rve.save(table.trial)
 with atomic_path(table.result) as tmp:

@@ -120,7 +120,27 @@ def _deform(dH, ns, states):
     (error of the applied increment, spin): the particles keep the cell's spin (rad/s, 3-vector)
     in their angular velocities until it is taken off with ``_add_spin(states, -spin)``,
     which must happen before any further DEM step (most trials are discarded first).
+    (The same DEM steps as :func:`begin_stage` with ``hold`` 0, then :func:`finish_stage` on to dH.)
     """
+    stage = begin_stage(dH, ns, 0, states)
+    return finish_stage(stage, dH, states, None)
+
+
+TAIL_FRACTION = 0.25  # the part of a stage's DEM steps a continued evaluation runs again (tail_hold)
+
+
+def tail_hold(ns):
+    """DEM steps of a stage of ``ns`` at its rate after which a continued evaluation branches off (its
+    ``hold``): the last TAIL_FRACTION of the stage (at least one step) is run again towards the new increment,
+    so that the RVE never pauses on a continued path (a stopped RVE relaxes: benchmarks/relaxation.py)."""
+    return max(0, ns - 1 - int(np.ceil(TAIL_FRACTION * ns)))
+
+
+def begin_stage(dH, ns, hold, states):
+    """Start deforming the current (paused) scene by dH in ns DEM steps and stop after its first ``hold``
+    steps at the rate L, the cell still moving (its rate L pending, the particles carrying its spin).
+
+    Returns the stage: a dict that :func:`finish_stage` completes, on to dH or to another increment."""
     f0 = Matrix3(O.cell.trsf)  # minieigen: numpy conversions of the cell's matrices cost 0.06 ms each
     dH = np.asarray(dH, dtype=float)
     dim = dH.shape[0]
@@ -128,13 +148,42 @@ def _deform(dH, ns, states):
     inc[:dim, :dim] += dH
     lgrad = (matrix_root(inc, ns) - np.eye(3)) / O.dt
     spin = spin_of(lgrad)
+    hold = int(min(max(hold, 0), ns - 1))
     O.cell.velGrad = _m3(lgrad)
     _steps(1)                # this step still runs at the old (zero) rate: YADE's one-step lag
     _add_spin(states, spin)  # particles turn with the cell's rigid rotation: objectivity
-    _steps(ns - 1)
+    _steps(hold)
+    return dict(dH=dH, ns=int(ns), hold=hold, lgrad=lgrad, spin=spin, f0=f0)
+
+
+def finish_stage(stage, dH, states, strain_per_step):
+    """Complete a stage of :func:`begin_stage` so that the cell has deformed by dH since it began: the rest of
+    its steps if dH is the stage's own increment (then exactly the DEM steps of one uninterrupted stage),
+    else a tail towards dH at most ``strain_per_step`` per step.  The tail's first step still runs at the stage's rate (the lag), so the RVE does
+    not pause; its rate L_t is what takes the cell on to dH in as many steps as the DEM rate needs:
+    (I + dt L_t)^n (I + dt L)^(hold + 1) = I + dH.  Ends paused.  Returns (error of the applied increment,
+    the spin the particles carry)."""
+    dH = np.asarray(dH, dtype=float)
+    dim = dH.shape[0]
+    inc = np.eye(3)
+    inc[:dim, :dim] += dH
+    spin = stage["spin"]
+    if np.array_equal(dH, stage["dH"]):
+        _steps(stage["ns"] - 1 - stage["hold"])
+    else:
+        step = np.eye(3) + O.dt * stage["lgrad"]
+        rest = inc @ np.linalg.inv(np.linalg.matrix_power(step, stage["hold"] + 1))
+        n = max(int(np.ceil(np.max(np.abs(rest - np.eye(3))) / strain_per_step - 1e-9)), 1)
+        lgrad = (matrix_root(rest, n) - np.eye(3)) / O.dt
+        O.cell.velGrad = _m3(lgrad)
+        _steps(1)                # still at the stage's rate (the lag): no pause
+        new_spin = spin_of(lgrad)
+        _add_spin(states, new_spin - spin)
+        spin = new_spin
+        _steps(n - 1)
     O.cell.velGrad = Matrix3.Zero
-    _steps(1)                # ... the ns-th step of lgrad; the next step runs at zero rate
-    applied = O.cell.trsf * f0.inverse()  # I + the increment actually applied
+    _steps(1)                # ... the last step at the rate; the next step runs at zero rate
+    applied = O.cell.trsf * stage["f0"].inverse()  # I + the increment actually applied
     return max(abs(applied[i, j] - inc[i, j]) for i in range(3) for j in range(3)), spin
 
 

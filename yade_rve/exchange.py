@@ -16,10 +16,10 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
   relaxation steps, unbalanced force ratio, error of the applied increment;
 * ``state`` (before the first load step): ``stress`` and Eq. 5 ``tangent`` of the converged
   states as they are, no DEM step;
-* ``continue`` (Newton iterations after the step's first evaluation, where the coupling asks for it):
-  ``dH`` is again the whole step's increment; each RVE deforms its last trial on to it by
-  :func:`continuation_increment` instead of restarting from the converged state (a few DEM steps
-  for a correction instead of the whole step's), with the same answer as ``evaluate``;
+* ``continue`` (Newton iterations after the step's last ``evaluate``, where the coupling asks for it):
+  ``dH`` is again the whole step's increment; each RVE runs the last quarter of that evaluation's
+  path again, towards dH, without pausing (``yade_rve.rve.RVE.apply``, ``continued``): a quarter of
+  the DEM steps of an evaluation, where a worker holds the branch point;
 * ``commit``: every RVE makes its last trial its converged state and returns
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
@@ -44,26 +44,19 @@ VOIGT_PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), 
 
 
 REQUESTS = {  # name -> (fields, what the answer's result is)
-    "load": (("rves", "strain_per_step", "relax_tol", "tangent"),
-             "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation'"),
+    "load": (("rves", "strain_per_step", "relax_tol", "tangent", "continuation"),
+             "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation', "
+             "continuation: True if continue requests will follow evaluations"),
     "state": ((), "{gp: (stress, tangent)} of the converged states (no DEM step)"),
     "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (dim, dim) increment}"),
-    "continue": (("dH",), "{gp: (stress, tangent, info)}: each RVE's last trial deformed on to the step's "
-                          "increment dH = {gp: (dim, dim)} (continuation_increment)"),
+    "continue": (("dH",), "{gp: (stress, tangent, info)}: each RVE's step evaluated again for the increment "
+                          "dH = {gp: (dim, dim)} by the tail of the step's first evaluation (RVE.apply)"),
     "commit": ((), "{gp: micro state}: the last trials become the converged states"),
     "revert": ((), "None: the trials are dropped"),
     "save": (("paths",), "None: converged states written to paths = {gp: .xml.bz2 path}"),
     "export": (("gps",), "{gp: scene string} of the converged states, which the worker forgets (migration)"),
     "quit": ((), "None, then the worker exits"),
 }
-
-
-def continuation_increment(dH, dH_trial):
-    """The increment X (dim x dim) that takes a trial reached by ``dH_trial`` on to the step's increment ``dH``
-    (both from the converged state): I + X = (I + dH) (I + dH_trial)^-1, relative to the trial's cell."""
-    dH, dH_trial = np.asarray(dH, dtype=float), np.asarray(dH_trial, dtype=float)
-    eye = np.eye(dH.shape[0])
-    return (eye + dH) @ np.linalg.inv(eye + dH_trial) - eye
 
 
 def dem_steps_for(dH, strain_per_step):

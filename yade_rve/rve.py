@@ -14,8 +14,9 @@ import numpy as np
 
 from .yade_env import O, utils
 from . import homogenise
-from .deformation import _add_spin, _deform, _stepping, check_increment, relax, settle_cell_rate
-from .exchange import STEP_INFO_KEYS, continuation_increment, dem_steps_for
+from .deformation import (_add_spin, _deform, _stepping, begin_stage, check_increment, finish_stage, relax,
+                          settle_cell_rate, tail_hold)
+from .exchange import STEP_INFO_KEYS, dem_steps_for
 from .files import atomic_path
 from .scenes import is_scene_string
 
@@ -72,6 +73,8 @@ class RVE:
         self.relax_max_steps = int(relax_max_steps)
         self.tangent, self.perturbation = tangent, float(perturbation)
         self._has_trial = False  # the scene holds a trial that commit() may keep
+        self._stage, self._at_branch = None, False  # a begun stage (begin); this process holds its branch point
+        self._first_dH = None  # the increment of the last evaluation not continued
         self._micro = None       # the trial's micro state, once computed
         # own scene holding the converged state, unstepped: apply() needs no restore
         self._pristine = own_scene
@@ -100,37 +103,82 @@ class RVE:
             self._states = [b.state for b in O.bodies]
         return self._states
 
-    def apply(self, dH, steps=None, continued=False):
+    def apply(self, dH, steps=None, continued=False, first=None):
         """Deform the converged state by dH; return (stress, tangent, step info dict) in the Voigt order.
 
         ``dH`` is the dim x dim displacement-gradient increment (full); the cell's
         deformation gradient changes exactly by I + dH (checked on ``O.cell.trsf``).
         ``steps`` overrides the number of DEM steps (default: from strain_per_step).
         The trial stays in the scene (its own scene with ``own_scene``) until commit().
-        ``continued``: deform the last trial on to dH instead (exchange.continuation_increment: a
-        correction's few DEM steps), the converged state untouched; needs a trial.
+        ``continued``: a continued evaluation of the step (see :meth:`begin`): the path of the step's first
+        increment ``first`` (default: that of the last evaluation not continued) to the branch point of its
+        tail, then on to dH at the DEM rate.  Run from the converged state here; in a process that holds
+        the branch point (:meth:`begin`, the fork worker), only the tail runs.
         """
+        dH = self._checked(dH)
+        t0 = time.perf_counter()
+        if self._stage is not None and self._at_branch:  # this process holds the branch point: finish it
+            self._activate()
+            t1 = time.perf_counter()
+            steps0, stepping0 = O.iter, _stepping[0]
+            begun = self._stage["cost"] if not continued else (0.0, 0.0, 0.0)
+        else:
+            if continued:
+                first = self._first_dH if first is None else self._checked(first)
+                if first is None:
+                    raise RuntimeError("a continued evaluation needs the step's first increment: call apply() first")
+            self._restore()
+            self._pristine = False
+            t1 = time.perf_counter()
+            steps0, stepping0 = O.iter, _stepping[0]
+            begun = (0.0, 0.0, 0.0)
+            if not continued:
+                ns = int(steps) if steps else dem_steps_for(dH, self.strain_per_step)
+                err, self._spin = _deform(dH, ns, self._body_states())
+                check_increment(err, dH, ns)
+                self._first_dH = dH
+                return self._trial(err, t0, t1, steps0, stepping0, begun)
+            self.begin(first, at_branch=False)
+        self._at_branch = False
+        err, self._spin = finish_stage(self._stage, dH, self._body_states(), self.strain_per_step)
+        check_increment(err, dH, self._stage["ns"] + 2)
+        return self._trial(err, t0, t1, steps0, stepping0, begun)
+
+    def begin(self, dH, at_branch=True):
+        """Start the evaluation of a step's first increment dH from the converged state and stop at the
+        branch point of its tail (deformation.tail_hold: the stage's last quarter still to run), the cell
+        moving: :meth:`apply` then finishes it (on to dH), or, for ``continued`` evaluations, runs the tail
+        on to another increment.  The fork worker calls it in a process that it then forks for every
+        evaluation of the step (``at_branch``)."""
+        dH = self._checked(dH)
+        if self.relax_tol is not None or self.tangent != "eq5":
+            raise ValueError("continued evaluations need the Eq. 5 tangent and no relaxation")
+        t0 = time.perf_counter()
+        if at_branch:
+            self._restore()
+            self._pristine = False
+        steps0, stepping0 = O.iter, _stepping[0]
+        ns = dem_steps_for(dH, self.strain_per_step)
+        self._stage = begin_stage(dH, ns, tail_hold(ns), self._body_states())
+        self._stage["cost"] = (float(O.iter - steps0), time.perf_counter() - t0, _stepping[0] - stepping0)
+        self._first_dH, self._at_branch = dH, at_branch
+
+    @property
+    def at_branch(self):
+        """True in a process that holds the branch point of a begun stage (see begin)."""
+        return self._stage is not None and self._at_branch
+
+    def _checked(self, dH):
         dH = np.asarray(dH, dtype=float)
         if dH.shape != (self.dim, self.dim):
             raise ValueError(f"a {self.dim}D RVE takes a {self.dim}x{self.dim} increment, got shape {dH.shape}")
         if not np.all(np.isfinite(dH)):
             raise ValueError(f"non-finite deformation increment {dH.tolist()}")
-        t0 = time.perf_counter()
-        if continued:
-            if not self._has_trial:
-                raise RuntimeError("a continued evaluation needs a trial: call apply() first")
-            self._activate()
-            self._stop_spin()
-            inc = continuation_increment(dH, self._trial_dH)
-        else:
-            self._restore()
-            inc = dH
-        self._pristine = False
-        t1 = time.perf_counter()
-        steps0, stepping0 = O.iter, _stepping[0]
-        ns = int(steps) if steps else dem_steps_for(inc, self.strain_per_step)
-        err, self._spin = _deform(inc, ns, self._body_states())
-        check_increment(err, inc, ns)
+        return dH
+
+    def _trial(self, err, t0, t1, steps0, stepping0, begun):
+        """Finish an evaluation (relaxation, homogenisation, tangent); its (stress, tangent, info); ``begun``
+        = (DEM steps, seconds, stepping seconds) of the part of it run before (begin)."""
         relax_steps = 0
         if self.relax_tol is not None:
             self._stop_spin()
@@ -138,12 +186,12 @@ class RVE:
         stress, tangent = homogenise.stress_and_tangent(self.dim)
         if self.tangent == "perturbation":
             tangent = trial_tangent(self)
-        info = dict(dem_steps=float(O.iter - steps0), dem_seconds=time.perf_counter() - t1,
-                    stepping_seconds=_stepping[0] - stepping0, restore_seconds=t1 - t0,
+        info = dict(dem_steps=float(O.iter - steps0) + begun[0], dem_seconds=time.perf_counter() - t1 + begun[1],
+                    stepping_seconds=_stepping[0] - stepping0 + begun[2], restore_seconds=t1 - t0,
                     relax_steps=float(relax_steps), unbalanced=float(utils.unbalancedForce()),
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
-        self._has_trial, self._micro, self._trial_dH = True, None, dH
+        self._has_trial, self._micro = True, None
         return stress, tangent, info
 
     def commit(self):
@@ -153,6 +201,7 @@ class RVE:
         micro = self.settle()
         self._converged = O.sceneToString() if self._snapshots else None
         self._has_trial, self._micro = False, None
+        self._stage, self._at_branch, self._first_dH = None, False, None
         # in its own scene, the committed trial is the converged state: the next apply() continues it in
         # memory instead of restoring it (a restored copy differs from it at round-off, ~1e-14)
         self._pristine = self._scene is not None
@@ -174,6 +223,7 @@ class RVE:
     def revert(self):
         """Discard the trial; the next apply() starts from the converged state again."""
         self._has_trial, self._micro = False, None
+        self._stage, self._at_branch, self._first_dH = None, False, None
         self._pristine = False
 
     # -- state ------------------------------------------------------------

@@ -120,32 +120,65 @@ def _fork_trial():
     return False, _Trial(pid, orders_w, reports_r)
 
 
-def _await_order(pipes, rves, answer, out):
+def _await_order(pipes, rves):
     """In the trial process, after answering: exit unless told to commit (then return).
 
     While the coupling assembles, solves and the other workers finish, the trials are
-    settled ahead (spin off, micro states computed: a commit then only sends them).  A ``continue``
-    request forwarded by the holder (order E) deforms these trials on and is answered here."""
-    from . import exchange
+    settled ahead (spin off, micro states computed: a commit then only sends them)."""
     orders_r, reports_w = pipes
+    os.write(reports_w, b"R")
+    for r in rves:
+        r.settle()
     orders = os.fdopen(orders_r, "rb", buffering=0)
-    while True:
-        os.write(reports_w, b"R")
-        for r in rves:
-            r.settle()
-        order = orders.read(1)
-        if order != b"E":
-            break
-        req = exchange.receive(orders)
-        ans = answer(req)
-        exchange.send(out, ans)
-        if not ans["ok"]:
-            rves = []
-    if order != b"C":
+    if orders.read(1) != b"C":
         os._exit(0)
     os.write(reports_w, b"T")
     orders.close()
     os.close(reports_w)
+
+
+def _hold_branch(pipes, req, answer, out):
+    """In the process forked for an ``evaluate`` of a worker loaded for continued evaluations: begin every
+    RVE's stage and hold its branch point (RVE.begin), then fork the trial process that finishes it, and for
+    every ``continue`` forwarded by the holder (order E) discard that trial and fork one that runs the tails
+    on to the new increments.  A commit (order C) is passed on to the current trial process, which takes
+    over; anything else ends this process (its trial process sees its orders end and exits).
+
+    Returns in a trial process, once it has taken over (the caller then answers the commit)."""
+    from . import exchange
+    orders_r, reports_w = pipes
+    orders = os.fdopen(orders_r, "rb", buffering=0)
+    try:
+        for gp, dh in req["dH"].items():
+            RVES[gp].begin(dh)
+    except Exception as e:
+        traceback.print_exc(file=sys.stderr)
+        exchange.send(out, exchange.answer_failed(f"{type(e).__name__}: {e}"))
+        os.write(reports_w, b"R")
+        os._exit(0)
+    while True:
+        child, trial = _fork_trial()
+        if child:
+            orders.close()
+            os.close(trial[1])  # (it reports to the holder, on reports_w)
+            ans = answer(req)
+            exchange.send(out, ans)
+            _await_order((trial[0], reports_w), [RVES[gp] for gp in req["dH"]] if ans["ok"] else [])
+            return
+        order = orders.read(1)
+        if order == b"E":
+            req = exchange.receive(orders)
+            trial.discard()
+            trial.reap()
+            continue
+        if order == b"C":
+            trial.orders.write(b"C")  # the trial process takes over and tells the holder (T)
+        else:
+            trial.discard()
+        os._exit(0)
+
+
+RVES = {}  # the worker's RVEs, {gp: RVE}
 
 
 def evaluate_one(rve, gp, dH, out, continued=False):
@@ -171,7 +204,8 @@ def serve(trials="fork"):
     from .scenes import is_scene_string, scene_string
     print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s",
           file=sys.stderr, flush=True)
-    rves = {}
+    rves = RVES
+    branching = [False]  # loaded for continued evaluations (fork: each evaluation holds its branch point)
 
     def load(req):
         t0, strings = time.perf_counter(), {}
@@ -182,9 +216,16 @@ def serve(trials="fork"):
                 state = strings[state]
             rves[gp] = RVE(state, strain_per_step=req["strain_per_step"], relax_tol=req["relax_tol"],
                            own_scene=True, tangent=req["tangent"], snapshots=not fork)
+        branching[0] = fork and bool(req["continuation"])
         print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
               file=sys.stderr, flush=True)
         return sorted(rves)
+
+    def continue_all(req):
+        if fork and not all(rves[gp].at_branch for gp in req["dH"]):  # (the holder's scenes are never stepped)
+            raise RuntimeError("a continue request needs the step's evaluation begun in this worker: load it "
+                               "with continuation")
+        return {gp: evaluate_one(rves[gp], gp, dh, out, continued=True) for gp, dh in req["dH"].items()}
 
     def revert(req):
         if not fork:
@@ -199,8 +240,7 @@ def serve(trials="fork"):
         "load": load,
         "state": lambda req: {gp: r.converged_response() for gp, r in rves.items()},
         "evaluate": lambda req: {gp: evaluate_one(rves[gp], gp, dh, out) for gp, dh in req["dH"].items()},
-        "continue": lambda req: {gp: evaluate_one(rves[gp], gp, dh, out, continued=True)
-                                 for gp, dh in req["dH"].items()},
+        "continue": lambda req: continue_all(req),
         "commit": lambda req: {gp: r.commit() for gp, r in rves.items()},
         "revert": revert,
         "save": save,
@@ -232,7 +272,7 @@ def serve(trials="fork"):
                 if trial.take_over():
                     os._exit(0)  # the trial process now holds the converged states and answers
                 os._exit(1)      # it died: so does this worker, and the coupling recovers it
-            if cmd == "continue":  # the trial process deforms its trials on and answers
+            if cmd == "continue" and branching[0]:  # the branch holder forks a trial process that answers
                 if not (trial.forward(req) and trial.answered()):
                     os._exit(1)
                 continue
@@ -260,9 +300,12 @@ def serve(trials="fork"):
             continue
         discarded = None  # the holder's child, not this process's
         try:  # in the trial process: answer, then wait to be discarded or to take over
-            ans = answer(req)
-            exchange.send(out, ans)
-            _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [], answer, out)
+            if branching[0]:
+                _hold_branch(pipes, req, answer, out)
+            else:
+                ans = answer(req)
+                exchange.send(out, ans)
+                _await_order(pipes, [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
         except BaseException:
             os._exit(1)
         exchange.send(out, answer(exchange.request("commit")))  # now the holder: the loop reads on
