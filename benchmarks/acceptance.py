@@ -7,13 +7,17 @@ floor), RMS over the steps up to 2 % strain (before the band) and up to 4 % (pas
 of a single realisation is chaotic: read the second figure as a scatter, not a convergence).  DEM work:
 ``dem_work_mean`` of timing.json, the DEM steps run over those of one evaluation of every RVE per step.
 
-Variants run here: the defaults (accepted when the residual is below rtol and the *pending* correction
-below utol, or when the residual has stalled at its floor below 3 x rtol: coupling.newton.at_floor), the
-floor off, utol 0.1, rtol 2e-2 with utol 0.1, ``--continuation on`` (the iterations deform the RVEs'
-trials on instead of restarting them).  Rows carried from earlier runs (``carried`` = the code they ran,
-not kept): the acceptance test before this change (the *last applied* correction below utol, no floor;
-commit 4c5e9fc), a Broyden secant update of each RVE's tangent, a linearly extrapolated predictor, and
-continuation with a check of the accepted iterate from the converged states.
+Variants run here: the defaults (continued evaluations: the iterations after a step's first evaluation
+re-run the last quarter of its DEM path towards the corrected increment; accepted when the residual is
+below rtol and the *pending* correction below utol, or when the residual has stalled at its floor below
+3 x rtol: coupling.newton.at_floor), ``restarts`` (``--continuation off``: every iteration restarts the
+RVEs from their converged states, the default before), the floor off, utol 0.1, rtol 2e-2 with utol 0.1,
+rtol 5e-3,
+a tail of 0.1 and 0.5 of the DEM steps, and two restarts before the continued evaluations.  Rows carried
+from earlier runs (``carried`` = the code they ran, not kept): the acceptance test before the floor (the
+*last applied* correction below utol, no floor; commit 4c5e9fc), a Broyden secant update of each RVE's
+tangent, a linearly extrapolated predictor, continuation with a check of the accepted iterate from the
+converged states, and the paused continuation (the trial deformed on by the correction).
 
 Usage: scripts/py benchmarks/acceptance.py [--only NAME ...]
 Writes benchmarks/results/acceptance.csv and acceptance.png (rows of --only are re-run, the others kept).
@@ -30,13 +34,21 @@ from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_r
 
 CASE = ["--mesh", 4, 8, "--particles", 400, "--steps", 40, "--strain-per-step", 1e-3]
 VARIANTS = {
-    "tight": ["--rtol", 3e-3, "--utol", 1e-2, "--floor-factor", 0],
+    "tight": ["--continuation", "off", "--rtol", 3e-3, "--utol", 1e-2, "--floor-factor", 0],
     "default": [],
+    "restarts": ["--continuation", "off"],
     "no floor": ["--floor-factor", 0],
     "utol 0.1": ["--utol", 0.1],
     "rtol 2e-2, utol 0.1": ["--rtol", 2e-2, "--utol", 0.1],
-    "continuation on": ["--continuation", "on"],
+    "rtol 5e-3": ["--rtol", 5e-3],
+    "tail 0.1": ["--tail", 0.1],
+    "tail 0.5": ["--tail", 0.5],
+    "continuation 2": ["--continuation", 2],
 }
+# rows of earlier runs whose code is gone, renamed here (their error is against the same tight run: a restart
+# run repeats bit for bit)
+RENAMED = {"continuation on": ("paused continuation", "5509869: the trial deformed on by the correction, "
+                                                      "which pauses it (benchmarks/relaxation.py)")}
 LIMITS = (0.02, 0.04)
 
 
@@ -46,6 +58,10 @@ def main():
     args = ap.parse_args()
     old = {r["variant"]: r for r in read_rows("acceptance.csv")} if os.path.exists(
         os.path.join(RESULTS, "acceptance.csv")) else {}
+    for was, (name, carried) in RENAMED.items():
+        if was in old:
+            old[name] = dict(old.pop(was), variant=name, carried=carried)
+    old = {n: r for n, r in old.items() if n in VARIANTS or r.get("carried")}
     curves = {}
     rows = []
     with tempfile.TemporaryDirectory() as work:

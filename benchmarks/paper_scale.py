@@ -2,15 +2,16 @@
 
 Runs ``demos/biaxial.py --paper`` (8 x 16 Q1, 512 RVEs of 400 discs, 100 steps of 0.1 %) with its default
 outputs (pure-DEM reference, micro output, pictures, checkpoints by wall time) for each variant named on
-the command line: ``default`` (no extra option), ``continuation`` (``--continuation on``) and
-``"continuation 3"`` (``--continuation 3``: three restarts per step, then continued iterations).  Each run's
+the command line: ``default`` (no extra option: continued evaluations, ``--continuation on``) and
+``restarts`` (``--continuation off``: every iteration restarts the RVEs from their converged states, the
+default before this change).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
 run's last accumulated deviatoric strain (the band, cell values in paper_scale_<variant>_band.csv) to
 paper_scale_runs.png.  The runs' response.csv are kept as paper_scale_<variant>.csv.
 
-Usage: scripts/py benchmarks/paper_scale.py default continuation      (about 15 to 30 minutes each)
+Usage: scripts/py benchmarks/paper_scale.py default restarts      (about 10 to 20 minutes each)
 """
 import os
 import shutil
@@ -24,7 +25,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, write_figure, write_rows  # noqa: E402
 
-VARIANTS = {"default": [], "continuation": ["--continuation", "on"], "continuation 3": ["--continuation", "3"]}
+VARIANTS = {"default": [], "restarts": ["--continuation", "off"]}
+# rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
+CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)"}
 
 
 def columns(rows):
@@ -41,6 +44,11 @@ def main():
     ref = columns(read_rows("paper_scale.csv"))
     old = {r["variant"]: r for r in read_rows("paper_scale_runs.csv")} if os.path.exists(
         os.path.join(RESULTS, "paper_scale_runs.csv")) else {}
+    for n, what in CARRIED.items():
+        if n in old:
+            old[n]["variant"] = n
+            old[n]["carried"] = what
+    old = {n: dict(r, carried=r.get("carried", "")) for n, r in old.items() if n in VARIANTS or n in CARRIED}
     with tempfile.TemporaryDirectory() as work:
         for n in names:
             out = os.path.join(work, n)
@@ -54,7 +62,7 @@ def main():
             shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
             resp = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
-            old[n] = dict(variant=n, options=" ".join(VARIANTS[n]), command_seconds=wall,
+            old[n] = dict(variant=n, options=" ".join(VARIANTS[n]), carried="", command_seconds=wall,
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
                           dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),

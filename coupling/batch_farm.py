@@ -30,11 +30,11 @@ class BatchFarm:
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 work_dir="batch"):
+                 work_dir="batch", tail=exchange.TAIL):
         self.gps = np.asarray(gps)
         self.keys = [gp_key(g) for g in self.gps]
         self.jobs = max(1, int(workers))
-        self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
+        self.strain_per_step, self.relax_tol, self.tail = strain_per_step, relax_tol, float(tail)
         self.dirs = {n: os.path.join(os.path.abspath(work_dir), n)
                      for n in ("states", "trial", "results", "logs")}
         for d in self.dirs.values():
@@ -112,14 +112,15 @@ class BatchFarm:
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
             f.write("description state trial result " + " ".join(f"dh{i}{j}" for i in range(3) for j in range(3))
-                    + " " + " ".join(f"fh{i}{j}" for i in range(3) for j in range(3)) + " rate relax mode\n")
+                    + " " + " ".join(f"fh{i}{j}" for i in range(3) for j in range(3)) + " rate relax tail mode\n")
             for k in keys:  # dH (and a continued job's first increment) padded to 3 x 3 with zeros
                 first = self._first_dH[k] if mode == "continue" else np.zeros((3, 3))
                 f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path(source, k)),
                                   repr(self._path("trial", k)), repr(self._path("results", k, ".npz"))]
                                  + [repr(float(x)) for x in padded3(dH[k]).ravel()]
                                  + [repr(float(x)) for x in padded3(first).ravel()]
-                                 + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(mode)]) + "\n")
+                                 + [repr(float(self.strain_per_step)), repr(self.relax_tol), repr(self.tail),
+                                    repr(mode)]) + "\n")
         cmd = [self.batch, "-j", str(self.jobs), "--job-threads", "1", "--log",
                os.path.join(self.dirs["logs"], "job.@.log"), table,
                batch_job_script()]

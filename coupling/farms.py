@@ -23,6 +23,8 @@ import sys
 
 import numpy as np
 
+from yade_rve import exchange
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BACKENDS = ("persistent", "batch", "elastic")
 MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
@@ -68,23 +70,25 @@ def finite(stress, tangent):
 
 
 def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, work_dir, tangent="eq5",
-              trials="fork", dim=2, continuation=True):
+              trials="fork", dim=2, tail=exchange.TAIL):
     """Build the farm named ``backend`` (one of BACKENDS) for the Gauss points ``gps`` of a ``dim``-D problem
     (the RVEs' own dimension; the elastic test double needs it told).
 
     ``tangent`` "perturbation" (finite-difference RVE tangent) needs the persistent backend;
-    ``trials`` (persistent backend) is how iterations restart from the converged states; ``continuation``:
-    the Newton loop will ask for continued evaluations (the fork workers then hold each step's branch point)."""
+    ``trials`` (persistent backend) is how iterations restart from the converged states; ``tail``: the part
+    of an evaluation's DEM steps that continued evaluations run again (None: the Newton loop asks for none;
+    else the fork workers hold each evaluation's branch point)."""
     if tangent != "eq5" and backend != "persistent":
         raise ValueError(f"tangent {tangent!r} needs the persistent backend, not {backend!r}")
     if backend == "persistent":
         from .persistent_farm import PersistentFarm
         return PersistentFarm(gps, rve_states, workers, strain_per_step, relax_tol,
                               log_dir=os.path.join(work_dir, "logs"), tangent=tangent, trials=trials,
-                              continuation=continuation)
+                              tail=tail)
     if backend == "batch":
         from .batch_farm import BatchFarm
-        return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir)
+        return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir,
+                         tail=tail or exchange.TAIL)
     if backend == "elastic":
         from .elastic_farm import ElasticFarm
         return ElasticFarm(gps, stress0=np.zeros(3 if dim == 2 else 6))

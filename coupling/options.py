@@ -5,7 +5,7 @@ import sys
 
 from mpi4py import MPI
 
-from yade_rve.exchange import TRIALS
+from yade_rve.exchange import TAIL, TRIALS
 
 from .farms import BACKENDS
 from .newton import continue_after
@@ -45,12 +45,15 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                          "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=3e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
-    ap.add_argument("--continuation", default="on",
+    ap.add_argument("--continuation", default=None,
                     help="Newton iterations after a step's first RVE evaluation: run the last quarter of that "
                          "evaluation's DEM path again towards the corrected increment (on, the default: a third "
                          "to a half of the DEM work, as accurate, measured), or restart the RVEs from their "
-                         "converged states (off); N (a count): restart for the step's first N evaluations, then "
-                         "continue")
+                         "converged states (off; the default with --relax or --tangent perturbation); N (a count): "
+                         "restart for the step's first N evaluations, then continue")
+    ap.add_argument("--tail", type=float, default=TAIL,
+                    help="the part of an evaluation's DEM steps that a continued evaluation runs again (0 to 1; "
+                         "1: the whole step again, like a restart)")
     ap.add_argument("--floor-factor", type=float, default=3.0,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -139,11 +142,16 @@ def _check(args):
     for name in ("pressure", "strain_per_step", "dem_strain_rate", "rtol", "utol"):
         if not getattr(args, name, 1.0) > 0:
             bad("--" + name.replace("_", "-"), f"must be positive, got {getattr(args, name)}")
+    special = args.relax is not None or getattr(args, "tangent", "eq5") != "eq5"
+    if hasattr(args, "continuation") and args.continuation is None:
+        args.continuation = "off" if special else "on"
     try:
         continuing = continue_after(getattr(args, "continuation", "off")) is not None
     except ValueError as e:
         bad("--continuation", str(e))
-    if continuing and (args.relax is not None or getattr(args, "tangent", "eq5") != "eq5"):
+    if not 0 < getattr(args, "tail", TAIL) <= 1:
+        bad("--tail", f"must be in (0, 1], got {args.tail}")
+    if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
     if getattr(args, "floor_factor", 0.0) < 0:
         bad("--floor-factor", f"must be 0 (off) or positive, got {args.floor_factor}")

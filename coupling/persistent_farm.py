@@ -179,11 +179,11 @@ class PersistentFarm:
     """
 
     def __init__(self, gps, rve_states, workers=2, strain_per_step=1e-5, relax_tol=None,
-                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5", trials="fork", continuation=True):
+                 log_dir=".", rebalance=True, timeout=10.0, tangent="eq5", trials="fork", tail=exchange.TAIL):
         if trials not in TRIALS:
             raise ValueError(f"trials must be one of {TRIALS}, got {trials!r}")
         self.gps = np.asarray(gps)
-        self.tangent, self.continuation = tangent, bool(continuation)
+        self.tangent, self.tail = tangent, tail
         self.keys = [gp_key(g) for g in self.gps]
         self.strain_per_step, self.relax_tol = strain_per_step, relax_tol
         self.rebalance_enabled = rebalance
@@ -200,7 +200,7 @@ class PersistentFarm:
     def _load_message(self, rves):
         """The worker request that loads ``rves`` {gp: path or scene string} with this farm's settings."""
         return exchange.request("load", rves=rves, strain_per_step=self.strain_per_step, relax_tol=self.relax_tol,
-                                tangent=self.tangent, continuation=self.continuation)
+                                tangent=self.tangent, tail=self.tail)
 
     def _to_all(self, cmd, kind=None, **fields):
         """The same request to every worker; {gp: result} merged over the workers."""

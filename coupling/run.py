@@ -56,7 +56,7 @@ def run(specimen, args, title):
             states = field_states(gps, rves, args.rve_field_seed) if len(rves) > 1 else rve
         return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
                          tangent=args.tangent, trials=args.trials, dim=specimen.dim,
-                         continuation=continue_after(getattr(args, "continuation", "off")) is not None)
+                         tail=args.tail if continue_after(getattr(args, "continuation", "off")) is not None else None)
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration,

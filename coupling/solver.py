@@ -24,6 +24,9 @@ from .newton import NewtonLoop, NewtonOptions
 from .quadrature import QuadratureMap
 
 MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
+# a continued evaluation restarts the RVEs instead when the increment has moved by more than this (relative to
+# it) from the one its branch point lies on: the continued path would be mostly the first iterate's
+BRANCH_DISTANCE = 0.25
 
 
 class MultiscaleSolver(Measures):
@@ -155,7 +158,13 @@ class MultiscaleSolver(Measures):
         MAX_INCREMENT anywhere (a diverging iterate: the iteration failed, not the RVEs).
 
         ``continued``: the RVEs deform their last trials on to it (a correction's DEM steps) instead of
-        restarting from the converged states (see yade_rve.exchange)."""
+        restarting from the converged states (see yade_rve.exchange); the RVEs restart instead when the
+        increment has moved by more than BRANCH_DISTANCE from the branch's (its last evaluation not continued)."""
+        moved = ""
+        if continued:
+            distance = self.linear.norm(self.du.x.array - self._branch) / max(self.linear.norm(self.du.x.array), 1e-30)
+            if distance > BRANCH_DISTANCE:
+                continued, moved = False, f" (restarted: {100 * distance:.0f} % from the branch)"
         dH = self.q.gradient(self.du)
         size = float(np.max(np.abs(dH), initial=0.0)) if np.all(np.isfinite(dH)) else np.inf
         size = self.comm.allreduce(size, op=MPI.MAX)
@@ -170,6 +179,8 @@ class MultiscaleSolver(Measures):
             raise
         self.set_material(stress, tangent, dH)
         self._trial = (stress, tangent)
+        if not continued:
+            self._branch = self.du.x.array.copy()
         steps = self.comm.allreduce(float(info["dem_steps"].sum()), op=MPI.SUM)
         self.timing["dem_steps"] += steps
         # what one evaluation from the converged states at this increment runs (+1: YADE's lag, see
@@ -177,7 +188,7 @@ class MultiscaleSolver(Measures):
         rate = getattr(self.farm, "strain_per_step", None)
         self._trial_steps = steps if not continued else (self.comm.allreduce(
             float(sum(dem_steps_for(d, rate) + 1 for d in dH)), op=MPI.SUM) if rate and steps > 0 else 0.0)
-        return f"DEM steps {steps:.0f}" + (" (continued)" if continued else "")
+        return f"DEM steps {steps:.0f}" + (" (continued)" if continued else "") + moved
 
     def converged(self, fraction):
         self._last, self._last_steps = self._trial, self._trial_steps

@@ -208,7 +208,9 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
 
 @pytest.mark.parametrize("opts,name", [(["--particles", "5"], "--particles"), (["--backend", "foo"], "--backend"),
                                        (["--mesh", "0", "2"], "--mesh"), (["--pressure", "-1"], "--pressure"),
-                                       (["--steps", "0"], "--steps")])
+                                       (["--steps", "0"], "--steps"), (["--tail", "0"], "--tail"),
+                                       (["--continuation", "0"], "--continuation"),
+                                       (["--relax", "1e-3", "--continuation", "on"], "--continuation")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
                        capture_output=True, text=True, env=ENV, timeout=120)

@@ -4,7 +4,7 @@ Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
 ``state`` (converged .xml.bz2), ``trial`` (where to save the trial state),
 ``result`` (.npz with stress, tangent, info and micro state), the increment
 ``dh00 ... dh22`` (d(du)/dx padded to 3 x 3 with zeros, see :mod:`yade_rve.exchange`), ``rate``
-(strain per DEM step), ``relax`` (unbalanced-force tolerance or None) and ``mode``:
+(strain per DEM step), ``relax`` (unbalanced-force tolerance or None), ``tail`` (RVE.begin) and ``mode``:
 ``evaluate``; ``continue``, a continued evaluation of the step whose first increment is ``fh00 ... fh22``
 (RVE.apply); or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
 step, no trial file; info zero).
@@ -20,7 +20,7 @@ from yade import utils  # noqa: E402
 
 utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
                           **{f"fh{i}{j}": 0.0 for i in range(3) for j in range(3)},
-                          rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
+                          rate=1e-5, relax=None, tail=0.25, mode="evaluate", noTableOk=True)
 from yade.params import table  # noqa: E402
 
 from yade_rve.rve import RVE  # noqa: E402
@@ -28,7 +28,7 @@ from yade_rve import homogenise  # noqa: E402
 from yade_rve.files import atomic_path  # noqa: E402
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
 
-rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax)
+rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax, tail=table.tail)
 if table.mode == "state":
     stress, tangent = rve.converged_response()
     info = dict.fromkeys(STEP_INFO_KEYS, 0.0)

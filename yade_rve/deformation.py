@@ -126,14 +126,12 @@ def _deform(dH, ns, states):
     return finish_stage(stage, dH, states, None)
 
 
-TAIL_FRACTION = 0.25  # the part of a stage's DEM steps a continued evaluation runs again (tail_hold)
-
-
-def tail_hold(ns):
+def tail_hold(ns, tail):
     """DEM steps of a stage of ``ns`` at its rate after which a continued evaluation branches off (its
-    ``hold``): the last TAIL_FRACTION of the stage (at least one step) is run again towards the new increment,
-    so that the RVE never pauses on a continued path (a stopped RVE relaxes: benchmarks/relaxation.py)."""
-    return max(0, ns - 1 - int(np.ceil(TAIL_FRACTION * ns)))
+    ``hold``): the last ``tail`` part of the stage (0 < tail <= 1; at least one step) is run again towards the
+    new increment, so that the RVE never pauses on a continued path (a stopped RVE relaxes:
+    benchmarks/relaxation.py)."""
+    return max(0, ns - 1 - int(np.ceil(tail * ns - 1e-9)))
 
 
 def begin_stage(dH, ns, hold, states):
@@ -159,8 +157,8 @@ def begin_stage(dH, ns, hold, states):
 def finish_stage(stage, dH, states, strain_per_step):
     """Complete a stage of :func:`begin_stage` so that the cell has deformed by dH since it began: the rest of
     its steps if dH is the stage's own increment (then exactly the DEM steps of one uninterrupted stage),
-    else a tail towards dH at most ``strain_per_step`` per step.  The tail's first step still runs at the stage's rate (the lag), so the RVE does
-    not pause; its rate L_t is what takes the cell on to dH in as many steps as the DEM rate needs:
+    else a tail towards dH at most ``strain_per_step`` per step.  The tail's first step still runs at the
+    stage's rate (the lag), so the RVE does not pause; its rate L_t is what takes the cell on to dH in as many steps as the DEM rate needs:
     (I + dt L_t)^n (I + dt L)^(hold + 1) = I + dH.  Ends paused.  Returns (error of the applied increment,
     the spin the particles carry)."""
     dH = np.asarray(dH, dtype=float)

@@ -17,9 +17,9 @@ Per Gauss point, identified by ``gp = (original cell index, quadrature point ind
 * ``state`` (before the first load step): ``stress`` and Eq. 5 ``tangent`` of the converged
   states as they are, no DEM step;
 * ``continue`` (Newton iterations after the step's last ``evaluate``, where the coupling asks for it):
-  ``dH`` is again the whole step's increment; each RVE runs the last quarter of that evaluation's
-  path again, towards dH, without pausing (``yade_rve.rve.RVE.apply``, ``continued``): a quarter of
-  the DEM steps of an evaluation, where a worker holds the branch point;
+  ``dH`` is again the whole step's increment; each RVE runs the last part (``tail``, default TAIL) of
+  that evaluation's path again, towards dH, without pausing (``yade_rve.rve.RVE.apply``, ``continued``):
+  that part of the DEM steps of an evaluation, where a worker holds the branch point;
 * ``commit``: every RVE makes its last trial its converged state and returns
   its micro state (MICRO_KEYS); ``revert`` drops the trials;
 * ``checkpoint(dir)``: every converged state written as ``dir/rve_<cell>_<point>.xml.bz2``.
@@ -33,6 +33,7 @@ import struct
 
 import numpy as np
 
+TAIL = 0.25  # default part of an evaluation's DEM steps that a continued evaluation runs again (RVE.begin)
 TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
                   "increment_error")
@@ -44,9 +45,10 @@ VOIGT_PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), 
 
 
 REQUESTS = {  # name -> (fields, what the answer's result is)
-    "load": (("rves", "strain_per_step", "relax_tol", "tangent", "continuation"),
+    "load": (("rves", "strain_per_step", "relax_tol", "tangent", "tail"),
              "the sorted gps held; rves = {gp: .xml.bz2 path or scene string}, tangent 'eq5' | 'perturbation', "
-             "continuation: True if continue requests will follow evaluations"),
+             "tail: the part of an evaluation's DEM steps that continue requests run again (None: no continue "
+             "requests will come)"),
     "state": ((), "{gp: (stress, tangent)} of the converged states (no DEM step)"),
     "evaluate": (("dH",), "{gp: (stress, tangent, info)} for dH = {gp: (dim, dim) increment}"),
     "continue": (("dH",), "{gp: (stress, tangent, info)}: each RVE's step evaluated again for the increment "

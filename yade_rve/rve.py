@@ -16,7 +16,7 @@ from .yade_env import O, utils
 from . import homogenise
 from .deformation import (_add_spin, _deform, _stepping, begin_stage, check_increment, finish_stage, relax,
                           settle_cell_rate, tail_hold)
-from .exchange import STEP_INFO_KEYS, dem_steps_for
+from .exchange import STEP_INFO_KEYS, TAIL, dem_steps_for
 from .files import atomic_path
 from .scenes import is_scene_string
 
@@ -41,7 +41,7 @@ class RVE:
     """
 
     def __init__(self, state, strain_per_step=1e-5, relax_tol=None, relax_max_steps=20000,
-                 own_scene=False, tangent="eq5", perturbation=1e-4, snapshots=True):
+                 own_scene=False, tangent="eq5", perturbation=1e-4, snapshots=True, tail=TAIL):
         self._scene = None
         if own_scene:  # a scene of its own in this process, so trials of several RVEs coexist
             self._scene = O.addScene()
@@ -72,6 +72,9 @@ class RVE:
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
         self.tangent, self.perturbation = tangent, float(perturbation)
+        if not 0 < tail <= 1:
+            raise ValueError(f"tail must be in (0, 1], got {tail}")
+        self.tail = float(tail)
         self._has_trial = False  # the scene holds a trial that commit() may keep
         self._stage, self._at_branch = None, False  # a begun stage (begin); this process holds its branch point
         self._first_dH = None  # the increment of the last evaluation not continued
@@ -146,7 +149,7 @@ class RVE:
 
     def begin(self, dH, at_branch=True):
         """Start the evaluation of a step's first increment dH from the converged state and stop at the
-        branch point of its tail (deformation.tail_hold: the stage's last quarter still to run), the cell
+        branch point of its tail (deformation.tail_hold: the stage's last ``tail`` part still to run), the cell
         moving: :meth:`apply` then finishes it (on to dH), or, for ``continued`` evaluations, runs the tail
         on to another increment.  The fork worker calls it in a process that it then forks for every
         evaluation of the step (``at_branch``)."""
@@ -159,7 +162,7 @@ class RVE:
             self._pristine = False
         steps0, stepping0 = O.iter, _stepping[0]
         ns = dem_steps_for(dH, self.strain_per_step)
-        self._stage = begin_stage(dH, ns, tail_hold(ns), self._body_states())
+        self._stage = begin_stage(dH, ns, tail_hold(ns, self.tail), self._body_states())
         self._stage["cost"] = (float(O.iter - steps0), time.perf_counter() - t0, _stepping[0] - stepping0)
         self._first_dH, self._at_branch = dH, at_branch
 

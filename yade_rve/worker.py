@@ -19,6 +19,13 @@ How a Newton iteration restarts every RVE from its converged state (procedure II
   per RVE, and committing copies nothing.  The
   process started by the coupling stays as a small anchor (child subreaper)
   that reaps the chain, so its pid lives as long as the worker does.
+  Loaded for continued evaluations (``tail`` set, the default), the fork of an
+  ``evaluate`` first runs every RVE to the branch point of its tail (RVE.begin:
+  the stage's last ``tail`` part still to run) and holds it: it forks the trial
+  process that finishes the stage, and for each ``continue`` the holder passes
+  on, one that runs the tails towards the new increments instead.  A commit
+  goes to the current trial process, which takes over as above.
+
 * ``--trials restore``: one process; each RVE keeps a scene-string copy of its
   converged state (``O.sceneToString()`` at commit) and restores it before any
   evaluation after the first.
@@ -215,8 +222,9 @@ def serve(trials="fork"):
                     strings[state] = scene_string(state)
                 state = strings[state]
             rves[gp] = RVE(state, strain_per_step=req["strain_per_step"], relax_tol=req["relax_tol"],
-                           own_scene=True, tangent=req["tangent"], snapshots=not fork)
-        branching[0] = fork and bool(req["continuation"])
+                           own_scene=True, tangent=req["tangent"], snapshots=not fork,
+                           tail=req["tail"] or exchange.TAIL)
+        branching[0] = fork and req["tail"] is not None
         print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
               file=sys.stderr, flush=True)
         return sorted(rves)
