@@ -111,8 +111,7 @@ class BatchFarm:
                     os.remove(p)
         table = os.path.join(self.dirs["results"], "table.txt")
         with open(table, "w") as f:
-            f.write("description state trial result " + " ".join(f"dh{i}{j}" for i in range(3) for j in range(3))
-                    + " " + " ".join(f"fh{i}{j}" for i in range(3) for j in range(3)) + " rate relax tail mode\n")
+            f.write("description " + " ".join(exchange.batch_job_parameters()) + "\n")
             for k in keys:  # dH (and a continued job's first increment) padded to 3 x 3 with zeros
                 first = self._first_dH[k] if mode == "continue" else np.zeros((3, 3))
                 f.write(" ".join([exchange.state_file_name(k)[:-8], repr(self._path(source, k)),

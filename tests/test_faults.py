@@ -84,7 +84,8 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
     p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")  # its first job: the initial state
     assert p.returncode == 0, p.stdout[-3000:]
     assert "running them again" in p.stdout
-    same(clean, read_csv(tmp_path / "o" / "response.csv"))
+    # (yade-batch jobs run continued evaluations from the converged states: the same answers, more DEM work)
+    same(clean, read_csv(tmp_path / "o" / "response.csv"), skip=("wall_seconds", "dem_work"))
 
 
 RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2

@@ -18,9 +18,9 @@ sys.path.insert(0, os.environ.get("YADE_RVE_ROOT") or os.path.dirname(os.path.di
 import numpy as np  # noqa: E402
 from yade import utils  # noqa: E402
 
-utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
-                          **{f"fh{i}{j}": 0.0 for i in range(3) for j in range(3)},
-                          rate=1e-5, relax=None, tail=0.25, mode="evaluate", noTableOk=True)
+from yade_rve.exchange import batch_job_parameters  # noqa: E402
+
+utils.readParamsFromTable(**batch_job_parameters(), noTableOk=True)
 from yade.params import table  # noqa: E402
 
 from yade_rve.rve import RVE  # noqa: E402

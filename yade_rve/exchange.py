@@ -61,6 +61,15 @@ REQUESTS = {  # name -> (fields, what the answer's result is)
 }
 
 
+def batch_job_parameters():
+    """The yade-batch job table's columns (``yade_rve/batch_job.py``) with their defaults, in the table's
+    order: the states' paths, the increment dH and a continued job's first increment (3 x 3, zero padded),
+    the DEM rate, relaxation, tail and mode."""
+    return dict(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
+                **{f"fh{i}{j}": 0.0 for i in range(3) for j in range(3)}, rate=1e-5, relax=None, tail=TAIL,
+                mode="evaluate")
+
+
 def dem_steps_for(dH, strain_per_step):
     """DEM steps of the deformation by the increment ``dH``: no strain component grows faster than
     ``strain_per_step`` per step, at least 2 (the RVE runs one more, YADE's lag: yade_rve.deformation)."""

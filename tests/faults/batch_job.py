@@ -7,8 +7,9 @@ sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
 
 from yade import utils  # noqa: E402
 
-utils.readParamsFromTable(state="", trial="", result="", **{f"dh{i}{j}": 0.0 for i in range(3) for j in range(3)},
-                          rate=1e-5, relax=None, mode="evaluate", noTableOk=True)
+from yade_rve.exchange import batch_job_parameters  # noqa: E402
+
+utils.readParamsFromTable(**batch_job_parameters(), noTableOk=True)
 from yade.params import table  # noqa: E402
 
 import faults  # noqa: E402
