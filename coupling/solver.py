@@ -6,10 +6,10 @@ increment at its end).  Every iteration sends each RVE the whole step's gradient
 the step's first evaluation runs it from the converged state, later ones (continued, the default) re-run
 the last part of that evaluation's DEM path towards it (yade_rve.rve.RVE.apply); the RVEs' Cauchy stress
 enters the residual as the step's first Piola stress, and pressures act on the current surface
-(:mod:`coupling.forms`), so that the residual is the current configuration's equilibrium.  An iterate with a non-finite or too large gradient
-(max|dH| > MAX_INCREMENT) fails the iteration, like a non-converging one.  At convergence the trials are
-committed.  The iterations and step cuts are :class:`coupling.newton.NewtonLoop`'s; this module is the
-system it drives.  Units SI, forces per unit thickness (N/m), tension positive.
+(:mod:`coupling.forms`), so that the residual is the current configuration's equilibrium.  An iterate with
+a non-finite or too large gradient (max|dH| > MAX_INCREMENT) fails the iteration, like a non-converging
+one.  At convergence the trials are committed.  The iterations and step cuts are
+:class:`coupling.newton.NewtonLoop`'s; this module is the system it drives.  Units SI, forces per unit thickness (N/m), tension positive.
 """
 import numpy as np
 from dolfinx import fem

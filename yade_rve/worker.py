@@ -144,7 +144,7 @@ def _await_order(pipes, rves):
     os.close(reports_w)
 
 
-def _hold_branch(pipes, req, answer, out):
+def _hold_branch(pipes, req, rves, answer, out):
     """In the process forked for an ``evaluate`` of a worker loaded for continued evaluations: begin every
     RVE's stage and hold its branch point (RVE.begin), then fork the trial process that finishes it, and for
     every ``continue`` forwarded by the holder (order E) discard that trial and fork one that runs the tails
@@ -157,7 +157,7 @@ def _hold_branch(pipes, req, answer, out):
     orders = os.fdopen(orders_r, "rb", buffering=0)
     try:
         for gp, dh in req["dH"].items():
-            RVES[gp].begin(dh)
+            rves[gp].begin(dh)
     except Exception as e:
         traceback.print_exc(file=sys.stderr)
         exchange.send(out, exchange.answer_failed(f"{type(e).__name__}: {e}"))
@@ -170,7 +170,7 @@ def _hold_branch(pipes, req, answer, out):
             os.close(trial[1])  # (it reports to the holder, on reports_w)
             ans = answer(req)
             exchange.send(out, ans)
-            _await_order((trial[0], reports_w), [RVES[gp] for gp in req["dH"]] if ans["ok"] else [])
+            _await_order((trial[0], reports_w), [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
             return
         order = orders.read(1)
         if order == b"E":
@@ -183,9 +183,6 @@ def _hold_branch(pipes, req, answer, out):
         else:
             trial.discard()
         os._exit(0)
-
-
-RVES = {}  # the worker's RVEs, {gp: RVE}
 
 
 def evaluate_one(rve, gp, dH, out, continued=False):
@@ -211,7 +208,7 @@ def serve(trials="fork"):
     from .scenes import is_scene_string, scene_string
     print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s",
           file=sys.stderr, flush=True)
-    rves = RVES
+    rves = {}
     branching = [False]  # loaded for continued evaluations (fork: each evaluation holds its branch point)
 
     def load(req):
@@ -309,7 +306,7 @@ def serve(trials="fork"):
         discarded = None  # the holder's child, not this process's
         try:  # in the trial process: answer, then wait to be discarded or to take over
             if branching[0]:
-                _hold_branch(pipes, req, answer, out)
+                _hold_branch(pipes, req, rves, answer, out)
             else:
                 ans = answer(req)
                 exchange.send(out, ans)
