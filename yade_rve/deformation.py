@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from .exchange import dem_steps_for
 from .yade_env import O, Matrix3, Vector3
 
 
@@ -171,7 +172,7 @@ def finish_stage(stage, dH, states, strain_per_step):
     else:
         step = np.eye(3) + O.dt * stage["lgrad"]
         rest = inc @ np.linalg.inv(np.linalg.matrix_power(step, stage["hold"] + 1))
-        n = max(int(np.ceil(np.max(np.abs(rest - np.eye(3))) / strain_per_step - 1e-9)), 1)
+        n = dem_steps_for(rest - np.eye(3), strain_per_step, least=1)
         lgrad = (matrix_root(rest, n) - np.eye(3)) / O.dt
         O.cell.velGrad = _m3(lgrad)
         _steps(1)                # still at the stage's rate (the lag): no pause

@@ -70,10 +70,11 @@ def batch_job_parameters():
                 mode="evaluate")
 
 
-def dem_steps_for(dH, strain_per_step):
+def dem_steps_for(dH, strain_per_step, least=2):
     """DEM steps of the deformation by the increment ``dH``: no strain component grows faster than
-    ``strain_per_step`` per step, at least 2 (the RVE runs one more, YADE's lag: yade_rve.deformation)."""
-    return max(int(np.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), 2)
+    ``strain_per_step`` per step, at least ``least`` (2 for an evaluation, which runs one more: YADE's lag,
+    yade_rve.deformation; 1 for a continued evaluation's tail, whose lag step runs at the branch's rate)."""
+    return max(int(np.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), least)
 
 
 def request(cmd, **fields):
