@@ -25,7 +25,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, write_figure, write_rows  # noqa: E402
 
-VARIANTS = {"default": [], "restarts": ["--continuation", "off"]}
+VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": []}
+RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
 # rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
 CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)"}
 
@@ -51,8 +52,10 @@ def main():
     old = {n: dict(r, carried=r.get("carried", "")) for n, r in old.items() if n in VARIANTS or n in CARRIED}
     with tempfile.TemporaryDirectory() as work:
         for n in names:
-            out = os.path.join(work, n)
+            out = os.path.join(work, n.replace(" ", "_"))
             cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--paper", "--out", out, *VARIANTS[n]]
+            if n in RANKS:
+                cmd = [shutil.which("mpirun"), "-n", str(RANKS[n]), "--oversubscribe", *cmd]
             print("running", " ".join(cmd[1:]), flush=True)
             t0 = time.perf_counter()
             p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -62,7 +65,7 @@ def main():
             shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
             resp = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
-            old[n] = dict(variant=n, options=" ".join(VARIANTS[n]), carried="", command_seconds=wall,
+            old[n] = dict(variant=n, options=" ".join((["mpirun -n", str(RANKS[n])] if n in RANKS else []) + VARIANTS[n]), carried="", command_seconds=wall,
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
                           dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),
