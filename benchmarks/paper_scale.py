@@ -56,7 +56,7 @@ def main():
             cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--paper", "--out", out, *VARIANTS[n]]
             if n in RANKS:
                 cmd = [shutil.which("mpirun"), "-n", str(RANKS[n]), "--oversubscribe", *cmd]
-            print("running", " ".join(cmd[1:]), flush=True)
+            print("running", " ".join([os.path.basename(cmd[0]), *cmd[1:]]), flush=True)
             t0 = time.perf_counter()
             p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             wall = time.perf_counter() - t0
@@ -65,7 +65,8 @@ def main():
             shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
             resp = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
-            old[n] = dict(variant=n, options=" ".join((["mpirun -n", str(RANKS[n])] if n in RANKS else []) + VARIANTS[n]), carried="", command_seconds=wall,
+            mpi = ["mpirun -n", str(RANKS[n])] if n in RANKS else []
+            old[n] = dict(variant=n, options=" ".join(mpi + VARIANTS[n]), carried="", command_seconds=wall,
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
                           dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),
