@@ -32,8 +32,8 @@ from runner import qp_error, read_rows, run_demo, write_figure, write_rows  # no
 
 VARIANTS = {n: ACCEPTANCE[n] for n in ("tight", "default", "restarts")}
 # candidates run only when named with --only (against the tight runs kept in the curves file)
-CANDIDATES = {"rtol 5e-3": ["--rtol", 5e-3], "rtol 5e-3, tail 0.1": ["--rtol", 5e-3, "--tail", 0.1],
-              "tail 0.1": ["--tail", 0.1], "tail 0.5": ["--tail", 0.5]}
+CANDIDATES = {**{n: ACCEPTANCE[n] for n in ("rtol 5e-3", "tail 0.1", "tail 0.5")},
+              "rtol 5e-3, tail 0.1": ACCEPTANCE["rtol 5e-3"] + ACCEPTANCE["tail 0.1"]}
 
 
 def qp(r):
@@ -53,7 +53,8 @@ def signed(resp, ref, lo, hi):
 
 def mean_se(x):
     x = np.asarray(x, dtype=float)
-    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
+    """Mean of ``x`` and its standard error (NaN for one value)."""
+    return float(x.mean()), (float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan"))
 
 
 def as_response(curve):
@@ -165,7 +166,8 @@ def chart(rows, curves, seeds):
             vals = [100 * r[key] for r in rows if r["variant"] == v]
             x = i - 0.35 + width * (j + 0.5)
             ax2.plot(np.full(len(vals), x), vals, ".", color=colours[v], alpha=0.6)
-            ax2.errorbar(x, np.mean(vals), yerr=2 * np.std(vals, ddof=1) / np.sqrt(len(vals)), fmt="o",
+            m, se = mean_se(vals)
+            ax2.errorbar(x, m, yerr=2 * se, fmt="o",
                          color=colours[v], capsize=3, ms=4, label=v if i == 0 else None)
     ax2.axhline(0, color="0.5", lw=0.5)
     ax2.set_xticks([0, 1, 2])

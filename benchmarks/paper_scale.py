@@ -31,6 +31,11 @@ RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): t
 CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)"}
 
 
+def result_stem(variant):
+    """The variant's name in file names: paper_scale_<stem>.csv, paper_scale_<stem>_band.csv."""
+    return variant.replace(" ", "_")
+
+
 def columns(rows):
     return {k: np.array([r[k] for r in rows], dtype=float) for k in ("axial_strain", "volumetric_strain", "p", "q")}
 
@@ -52,7 +57,8 @@ def main():
     old = {n: dict(r, carried=r.get("carried", "")) for n, r in old.items() if n in VARIANTS or n in CARRIED}
     with tempfile.TemporaryDirectory() as work:
         for n in names:
-            out = os.path.join(work, n.replace(" ", "_"))
+            stem = result_stem(n)
+            out = os.path.join(work, stem)
             cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--paper", "--out", out, *VARIANTS[n]]
             if n in RANKS:
                 cmd = [shutil.which("mpirun"), "-n", str(RANKS[n]), "--oversubscribe", *cmd]
@@ -62,9 +68,9 @@ def main():
             wall = time.perf_counter() - t0
             if p.returncode != 0:
                 raise SystemExit(f"{n} failed ({p.returncode}):\n{p.stdout[-3000:]}")
-            shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv"))
+            shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{stem}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
-            resp = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
+            resp = columns(read_rows(f"paper_scale_{stem}.csv"))
             mpi = ["mpirun -n", str(RANKS[n])] if n in RANKS else []
             old[n] = dict(variant=n, options=" ".join(mpi + VARIANTS[n]), carried="", command_seconds=wall,
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
@@ -76,7 +82,7 @@ def main():
                 points, cells = reader.read_points_cells()
                 _, _, cd = reader.read_data(reader.num_steps - 1)
             centres = points[cells[0].data][:, :, :2].mean(axis=1)
-            write_rows(f"paper_scale_{n.replace(' ', '_')}_band.csv", [dict(x=x, y=y, deviatoric_strain=float(e)) for (x, y), e in
+            write_rows(f"paper_scale_{stem}_band.csv", [dict(x=x, y=y, deviatoric_strain=float(e)) for (x, y), e in
                                                      zip(centres, np.ravel(cd["deviatoric_strain"][0]))])
     write_rows("paper_scale_runs.csv", list(old.values()))
     chart(ref)
@@ -86,14 +92,14 @@ def chart(ref):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}_band.csv"))]
+    names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{result_stem(n)}_band.csv"))]
     fig = plt.figure(figsize=(11, 4.2))
     ax1, ax2 = fig.add_subplot(1, 2 + len(names), 1), fig.add_subplot(1, 2 + len(names), 2)
     curves = {"earlier run (9d881ea)": ref}
     for n in VARIANTS:
-        path = os.path.join(RESULTS, f"paper_scale_{n.replace(' ', '_')}.csv")
+        path = os.path.join(RESULTS, f"paper_scale_{result_stem(n)}.csv")
         if os.path.exists(path):
-            curves[n] = columns(read_rows(f"paper_scale_{n.replace(' ', '_')}.csv"))
+            curves[n] = columns(read_rows(f"paper_scale_{result_stem(n)}.csv"))
     for label, c in curves.items():
         ax1.plot(-100 * c["axial_strain"], c["q"] / c["p"], label=label)
         ax2.plot(-100 * c["axial_strain"], 100 * c["volumetric_strain"], label=label)
@@ -104,7 +110,7 @@ def chart(ref):
     ax1.legend(fontsize=7)
     for i, n in enumerate(names):
         ax = fig.add_subplot(1, 2 + len(names), 3 + i)
-        band = read_rows(f"paper_scale_{n.replace(' ', '_')}_band.csv")
+        band = read_rows(f"paper_scale_{result_stem(n)}_band.csv")
         c = np.array([[r["x"], r["y"]] for r in band])
         s = np.array([r["deviatoric_strain"] for r in band])
         ax.scatter(1e3 * c[:, 0], 1e3 * c[:, 1], c=s, s=22, marker="s", cmap="viridis")

@@ -9,7 +9,8 @@ enters the residual as the step's first Piola stress, and pressures act on the c
 (:mod:`coupling.forms`), so that the residual is the current configuration's equilibrium.  An iterate with
 a non-finite or too large gradient (max|dH| > MAX_INCREMENT) fails the iteration, like a non-converging
 one.  At convergence the trials are committed.  The iterations and step cuts are
-:class:`coupling.newton.NewtonLoop`'s; this module is the system it drives.  Units SI, forces per unit thickness (N/m), tension positive.
+:class:`coupling.newton.NewtonLoop`'s; this module is the system it drives.  Units SI, forces per unit
+thickness (N/m), tension positive.
 """
 import numpy as np
 from dolfinx import fem

@@ -160,8 +160,8 @@ def finish_stage(stage, dH, states, strain_per_step):
     its steps if dH is the stage's own increment (then exactly the DEM steps of one uninterrupted stage),
     else a tail towards dH at most ``strain_per_step`` per step.  The tail's first step still runs at the
     stage's rate (the lag), so the RVE does not pause; its rate L_t is what takes the cell on to dH in as
-    many steps as the DEM rate needs: (I + dt L_t)^n (I + dt L)^(hold + 1) = I + dH.  Ends paused.  Returns (error of the applied increment,
-    the spin the particles carry)."""
+    many steps as the DEM rate needs: (I + dt L_t)^n (I + dt L)^(hold + 1) = I + dH.  Ends paused.  Returns
+    (error of the applied increment, the spin the particles carry)."""
     dH = np.asarray(dH, dtype=float)
     dim = dH.shape[0]
     inc = np.eye(3)
