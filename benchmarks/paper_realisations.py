@@ -1,0 +1,153 @@
+"""How far apart two realisations of the paper scale lie to 2 % strain (issue 20, floor 2's yardstick).
+
+Floor 2 asks the paper-scale run (``demos/biaxial.py --paper``) to stay within 0.5 % q/p RMS of the earlier
+run (benchmarks/results/paper_scale.csv, commit 9d881ea, restarted evaluations) up to 2 % axial strain.  One
+run is one realisation of the RVEs' DEM noise, so this script measures the yardstick itself: it runs the paper
+scale with the DEM rate nudged from 3e-5 to 2.9e-5 and 3.1e-5 strain per DEM step (one DEM step more or less
+per evaluation: the same method, as accurate on the single element, another path through the noise), both for
+the default (continued evaluations) and for restarts (``--continuation off``, the earlier run's method), and
+reports each run's q/p RMS to 2 % against the earlier run and against every other run, including the committed
+runs at 3e-5 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv).
+
+The runs leave out the pure-DEM reference, the micro output and checkpoints (``runner.run_demo``): this is an
+accuracy study; whole-command times are benchmarks/paper_scale.py's.  Each run's curve is appended to
+paper_realisations_curves.csv as soon as it ends, and runs already there are not run again (delete a run's rows
+to redo it); the table (paper_realisations.csv) and chart (paper_realisations.png) are rebuilt from it.
+
+Usage: scripts/py benchmarks/paper_realisations.py [RUN ...]   (about 14 min a default run, 20 a restarts run)
+       scripts/py benchmarks/paper_realisations.py --report      (table and chart from the kept curves)
+"""
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from acceptance import VARIANTS as ACCEPTANCE  # noqa: E402
+from paper_scale import columns, result_stem  # noqa: E402
+from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
+
+RUNS = {  # name: (method, DEM rate, options)
+    "default, rate 2.9e-5": ("default", 2.9e-5, []),
+    "default, rate 3.1e-5": ("default", 3.1e-5, []),
+    # the yardstick's yardstick: restarts converged tightly (as benchmarks/continuation_ensemble.py's), to 2 %
+    "tight, to 2 %": ("tight", 3e-5, [*ACCEPTANCE["tight"], "--steps", 20]),
+    "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off"]),
+    "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off"]),
+}
+# the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py): (method, file)
+COMMITTED = {"default": ("default", "paper_scale_default.csv"), "restarts": ("restarts", "paper_scale_restarts.csv"),
+             "default 2 ranks": ("default", "paper_scale_default_2_ranks.csv")}
+EARLIER = "earlier run (9d881ea)"
+CURVES = "paper_realisations_curves.csv"
+LIMIT = 0.02  # floor 2 compares to 2 % axial strain
+FLOOR = 0.005
+
+
+def kept_curves():
+    """{run: columns} of the runs in paper_realisations_curves.csv."""
+    if not os.path.exists(os.path.join(RESULTS, CURVES)):
+        return {}
+    out = {}
+    for r in read_rows(CURVES):
+        out.setdefault(r["run"], []).append(r)
+    return {n: columns(rows) for n, rows in out.items()}
+
+
+def run(name):
+    """Run the paper scale for RUNS[name]; return its curve rows (and DEM work, wall time on each row)."""
+    method, rate, opts = RUNS[name]
+    with tempfile.TemporaryDirectory() as work:
+        _, resp, timing, _ = run_demo("biaxial", os.path.join(work, result_stem(name)),
+                                      ["--paper", "--dem-strain-rate", rate, *opts])
+    n = len(resp["q"])
+    print(f"{name}: {n - 1} steps in {timing['wall_seconds']:.0f} s, DEM work {timing['dem_work_mean']:.2f}",
+          flush=True)
+    keep = ("axial_strain", "volumetric_strain", "p", "q", "iterations", "residual", "dem_work")
+    return [dict(run=name, method=method, dem_rate=rate, dem_work_mean=timing["dem_work_mean"],
+                 run_seconds=timing["wall_seconds"], **{k: float(resp[k][i]) for k in keep}) for i in range(n)]
+
+
+def all_runs():
+    """{name: (method, DEM rate, columns)} of the earlier run, the committed runs and the kept runs."""
+    runs = {EARLIER: ("earlier", 3e-5, columns(read_rows("paper_scale.csv")))}
+    for n, (method, f) in COMMITTED.items():
+        runs[f"{n}, rate 3e-5"] = (method, 3e-5, columns(read_rows(f)))
+    for n, c in kept_curves().items():
+        runs[n] = (RUNS[n][0], RUNS[n][1], c)
+    return runs
+
+
+def report():
+    runs = all_runs()
+    names = list(runs)
+    table = []
+    for a in names[1:]:
+        row = dict(run=a, method=runs[a][0], dem_rate=runs[a][1])
+        for b in names:
+            if b != a:
+                row[f"to {b}"] = qp_error(runs[a][2], runs[b][2], LIMIT)
+        table.append(row)
+    write_rows("paper_realisations.csv", table)
+    for method in ("default", "restarts"):
+        d = [r[f"to {EARLIER}"] for r in table if r["method"] == method]
+        print(f"{method}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
+              f"range {100 * min(d):.2f} to {100 * max(d):.2f} %, {sum(x > FLOOR for x in d)} above 0.5 %")
+    tight = [n for n in names if runs[n][0] == "tight"]
+    for t in tight:
+        for r in [r for r in table if r["run"] != t]:
+            print(f"{r['run']}: {100 * r[f'to {t}']:.2f} % from {t}")
+        print(f"{EARLIER}: {100 * qp_error(runs[EARLIER][2], runs[t][2], LIMIT):.2f} % from {t}")
+    chart(runs, table)
+
+
+def chart(runs, table):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    ref = runs[EARLIER][2]
+    ref_qp = ref["q"] / ref["p"]
+    colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k"}
+    for n, (method, rate, c) in list(runs.items())[1:]:
+        k = min(len(c["q"]), len(ref_qp))
+        e = -ref["axial_strain"][1:k]
+        m = e <= 0.04 + 1e-9
+        style = "-." if "ranks" in n else "-" if rate == 3e-5 else ("--" if rate < 3e-5 else ":")
+        ax1.plot(100 * e[m], 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1)[m], style,
+                 color=colour[method], label=n, lw=1.2)
+    ax1.axvline(100 * LIMIT, color="grey", lw=0.8)
+    ax1.axhline(0, color="k", lw=0.6)
+    ax1.set_xlabel("axial strain (%)")
+    ax1.set_ylabel("q/p against the earlier run (%)")
+    ax1.legend(fontsize=7)
+    x = np.arange(len(table))
+    ax2.bar(x, [100 * r[f"to {EARLIER}"] for r in table], color=[colour[r["method"]] for r in table])
+    ax2.axhline(100 * FLOOR, color="r", lw=0.8, label="floor 2: 0.5 %")
+    ax2.set_xticks(x)
+    ax2.set_xticklabels([r["run"] for r in table], rotation=30, ha="right", fontsize=7)
+    ax2.set_ylabel("q/p RMS to 2 % from the earlier run (%)")
+    ax2.legend(fontsize=7)
+    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs): realisations of the same methods", fontsize=9)
+    write_figure(fig, "paper_realisations.png")
+
+
+def main():
+    args = sys.argv[1:]
+    if args != ["--report"]:
+        names = args or list(RUNS)
+        for n in names:
+            if n not in RUNS:
+                raise SystemExit(f"unknown run {n!r}; choose from {', '.join(RUNS)}")
+        for n in names:
+            kept = kept_curves()
+            if n in kept:
+                print(f"{n}: kept in {CURVES}, not run again", flush=True)
+                continue
+            write_rows(CURVES, (read_rows(CURVES) if kept else []) + run(n))
+    report()
+
+
+if __name__ == "__main__":
+    main()
