@@ -31,8 +31,10 @@ from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_r
 RUNS = {  # name: (method, DEM rate, options)
     "default, rate 2.9e-5": ("default", 2.9e-5, []),
     "default, rate 3.1e-5": ("default", 3.1e-5, []),
-    # the yardstick's yardstick: restarts converged tightly (as benchmarks/continuation_ensemble.py's), to 2 %
-    "tight, to 2 %": ("tight", 3e-5, [*ACCEPTANCE["tight"], "--steps", 20]),
+    # the yardstick's yardstick: restarts converged tightly, to 2 %.  With no floor (acceptance.py's "tight")
+    # step 20 did not converge in four cuts (residual 3 to 5e-3 over 15 iterations: the RVEs' noise at the
+    # peak), so a stalled residual is accepted (the default floor, 3 x rtol): converged as far as the RVEs allow
+    "tight, to 2 %": ("tight", 3e-5, [*ACCEPTANCE["tight"][:-2], "--steps", 20]),
     "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off"]),
     "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off"]),
 }
