@@ -1,20 +1,27 @@
 """How far apart two realisations of the paper scale lie to 2 % strain (issue 20, floor 2's yardstick).
 
 Floor 2 asks the paper-scale run (``demos/biaxial.py --paper``) to stay within 0.5 % q/p RMS of the earlier
-run (benchmarks/results/paper_scale.csv, commit 9d881ea, restarted evaluations) up to 2 % axial strain.  One
-run is one realisation of the RVEs' DEM noise, so this script measures the yardstick itself: it runs the paper
-scale with the DEM rate nudged from 3e-5 to 2.9e-5 and 3.1e-5 strain per DEM step (one DEM step more or less
-per evaluation: the same method, as accurate on the single element, another path through the noise), both for
-the default (continued evaluations) and for restarts (``--continuation off``, the earlier run's method), and
-reports each run's q/p RMS to 2 % against the earlier run and against every other run, including the committed
-runs at 3e-5 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv).
+run (benchmarks/results/paper_scale.csv, commit 9d881ea, restarted evaluations) up to 2 % axial strain.  That
+run is one realisation of a Newton loop converged to rtol 1e-2 on noisy RVEs, so this script measures the
+yardstick itself:
+
+* a tightly converged run to 2 % (restarts, rtol 3e-3, utol 1e-2; ``TIGHT``): how far the earlier run and
+  every other run lie from the curve the loop converges to;
+* the paper scale with the DEM rate nudged from 3e-5 to 2.9e-5 and 3.1e-5 strain per DEM step (one DEM step
+  more or less per evaluation: the same method, as accurate on the single element, another path through the
+  RVEs' noise), for the default (continued evaluations) and for restarts (``--continuation off``, the earlier
+  run's method).
+
+Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
+(paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv) included.
 
 The runs leave out the pure-DEM reference, the micro output and checkpoints (``runner.run_demo``): this is an
 accuracy study; whole-command times are benchmarks/paper_scale.py's.  Each run's curve is appended to
 paper_realisations_curves.csv as soon as it ends, and runs already there are not run again (delete a run's rows
 to redo it); the table (paper_realisations.csv) and chart (paper_realisations.png) are rebuilt from it.
 
-Usage: scripts/py benchmarks/paper_realisations.py [RUN ...]   (about 14 min a default run, 20 a restarts run)
+Usage: scripts/py benchmarks/paper_realisations.py [RUN ...]   (a few minutes a run to 2 %; 15 to 22 min the
+       default runs, which ran all 100 steps)
        scripts/py benchmarks/paper_realisations.py --report      (table and chart from the kept curves)
 """
 import os
@@ -28,15 +35,17 @@ from acceptance import VARIANTS as ACCEPTANCE  # noqa: E402
 from paper_scale import columns, result_stem  # noqa: E402
 from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
 
+TIGHT = "tight, to 2 %"
 RUNS = {  # name: (method, DEM rate, options)
     "default, rate 2.9e-5": ("default", 2.9e-5, []),
     "default, rate 3.1e-5": ("default", 3.1e-5, []),
     # the yardstick's yardstick: restarts converged tightly, to 2 %.  With no floor (acceptance.py's "tight")
     # step 20 did not converge in four cuts (residual 3 to 5e-3 over 15 iterations: the RVEs' noise at the
     # peak), so a stalled residual is accepted (the default floor, 3 x rtol): converged as far as the RVEs allow
-    "tight, to 2 %": ("tight", 3e-5, [*ACCEPTANCE["tight"][:-2], "--steps", 20]),
-    "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off"]),
-    "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off"]),
+    TIGHT: ("tight", 3e-5, [*ACCEPTANCE["tight"][:-2], "--steps", 20]),
+    # (to 2 % only: what is compared; the two default runs above ran all 100 steps)
+    "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off", "--steps", 20]),
+    "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off", "--steps", 20]),
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py): (method, file)
 COMMITTED = {"default": ("default", "paper_scale_default.csv"), "restarts": ("restarts", "paper_scale_restarts.csv"),
@@ -85,53 +94,66 @@ def report():
     runs = all_runs()
     names = list(runs)
     table = []
-    for a in names[1:]:
+    for a in names:
         row = dict(run=a, method=runs[a][0], dem_rate=runs[a][1])
         for b in names:
             if b != a:
                 row[f"to {b}"] = qp_error(runs[a][2], runs[b][2], LIMIT)
         table.append(row)
     write_rows("paper_realisations.csv", table)
+    tight = TIGHT if TIGHT in runs else None
     for method in ("default", "restarts"):
-        d = [r[f"to {EARLIER}"] for r in table if r["method"] == method]
+        rows = [r for r in table if r["method"] == method]
+        d = [r[f"to {EARLIER}"] for r in rows]
         print(f"{method}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
               f"range {100 * min(d):.2f} to {100 * max(d):.2f} %, {sum(x > FLOOR for x in d)} above 0.5 %")
-    tight = [n for n in names if runs[n][0] == "tight"]
-    for t in tight:
-        for r in [r for r in table if r["run"] != t]:
-            print(f"{r['run']}: {100 * r[f'to {t}']:.2f} % from {t}")
-        print(f"{EARLIER}: {100 * qp_error(runs[EARLIER][2], runs[t][2], LIMIT):.2f} % from {t}")
-    chart(runs, table)
+        if tight:
+            d = [r[f"to {tight}"] for r in rows]
+            print(f"{method}: from the tight run: mean {100 * np.mean(d):.2f} %, range {100 * min(d):.2f} to "
+                  f"{100 * max(d):.2f} %")
+    if tight:
+        print(f"{EARLIER}: {100 * table[0][f'to {tight}']:.2f} % from the tight run")
+    chart(runs, table, tight)
 
 
-def chart(runs, table):
+def chart(runs, table, tight):
+    """q/p of every run against the tight run (or the earlier run if there is none) over strain, and each
+    run's RMS to 2 % from the earlier run and from the tight run."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    ref = runs[EARLIER][2]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
+    base = tight or EARLIER
+    ref = runs[base][2]
     ref_qp = ref["q"] / ref["p"]
-    colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k"}
-    for n, (method, rate, c) in list(runs.items())[1:]:
+    colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red"}
+    for n, (method, rate, c) in runs.items():
+        if n == base:
+            continue
         k = min(len(c["q"]), len(ref_qp))
         e = -ref["axial_strain"][1:k]
-        m = e <= 0.04 + 1e-9
         style = "-." if "ranks" in n else "-" if rate == 3e-5 else ("--" if rate < 3e-5 else ":")
-        ax1.plot(100 * e[m], 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1)[m], style,
-                 color=colour[method], label=n, lw=1.2)
-    ax1.axvline(100 * LIMIT, color="grey", lw=0.8)
+        ax1.plot(100 * e, 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1), style, color=colour[method],
+                 label=n, lw=1.4 if method == "earlier" else 1.0)
     ax1.axhline(0, color="k", lw=0.6)
     ax1.set_xlabel("axial strain (%)")
-    ax1.set_ylabel("q/p against the earlier run (%)")
+    ax1.set_ylabel(f"q/p against the {'tight' if tight else 'earlier'} run (%)")
     ax1.legend(fontsize=7)
-    x = np.arange(len(table))
-    ax2.bar(x, [100 * r[f"to {EARLIER}"] for r in table], color=[colour[r["method"]] for r in table])
-    ax2.axhline(100 * FLOOR, color="r", lw=0.8, label="floor 2: 0.5 %")
+    rows = [r for r in table if r["run"] != tight]
+    x, w = np.arange(len(rows)), 0.4
+    ax2.bar(x - w / 2, [100 * r.get(f"to {EARLIER}", np.nan) for r in rows], w,
+            color=[colour[r["method"]] for r in rows], label="from the earlier run")
+    if tight:
+        ax2.bar(x + w / 2, [100 * r[f"to {tight}"] for r in rows], w, color=[colour[r["method"]] for r in rows],
+                hatch="//", alpha=0.5, label="from the tight run")
+    ax2.axhline(100 * FLOOR, color="r", lw=0.8, label="floor 2: 0.5 % from the earlier run")
     ax2.set_xticks(x)
-    ax2.set_xticklabels([r["run"] for r in table], rotation=30, ha="right", fontsize=7)
-    ax2.set_ylabel("q/p RMS to 2 % from the earlier run (%)")
+    ax2.set_xticklabels([r["run"] for r in rows], rotation=30, ha="right", fontsize=7)
+    ax2.set_ylabel("q/p RMS to 2 % (%)")
+    ax2.set_ylim(0, 1.4 * max(100 * FLOOR, ax2.get_ylim()[1]))
     ax2.legend(fontsize=7)
-    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs): realisations of the same methods", fontsize=9)
+    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs) to 2 %: realisations of the methods, and a tightly "
+                 "converged run", fontsize=9)
     write_figure(fig, "paper_realisations.png")
 
 
