@@ -36,13 +36,21 @@ from paper_scale import columns, result_stem  # noqa: E402
 from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
 
 TIGHT = "tight, to 2 %"
+
+
+def without(opts, name):
+    """The command-line options ``opts`` without option ``name`` and its value."""
+    i = opts.index(name)
+    return opts[:i] + opts[i + 2:]
+
+
 RUNS = {  # name: (method, DEM rate, options)
     "default, rate 2.9e-5": ("default", 2.9e-5, []),
     "default, rate 3.1e-5": ("default", 3.1e-5, []),
     # the yardstick's yardstick: restarts converged tightly, to 2 %.  With no floor (acceptance.py's "tight")
     # step 20 did not converge in four cuts (residual 3 to 5e-3 over 15 iterations: the RVEs' noise at the
     # peak), so a stalled residual is accepted (the default floor, 3 x rtol): converged as far as the RVEs allow
-    TIGHT: ("tight", 3e-5, [*ACCEPTANCE["tight"][:-2], "--steps", 20]),
+    TIGHT: ("tight", 3e-5, [*without(ACCEPTANCE["tight"], "--floor-factor"), "--steps", 20]),
     # (to 2 % only: what is compared; the two default runs above ran all 100 steps)
     "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off", "--steps", 20]),
     "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off", "--steps", 20]),
