@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from acceptance import VARIANTS as ACCEPTANCE  # noqa: E402
-from paper_scale import columns, result_stem  # noqa: E402
+from paper_scale import VARIANTS as PAPER_SCALE, columns, result_stem  # noqa: E402
 from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
 
 TIGHT = "tight, to 2 %"
@@ -52,12 +52,11 @@ RUNS = {  # name: (method, DEM rate, options)
     # peak), so a stalled residual is accepted (the default floor, 3 x rtol): converged as far as the RVEs allow
     TIGHT: ("tight", 3e-5, [*without(ACCEPTANCE["tight"], "--floor-factor"), "--steps", 20]),
     # (to 2 % only: what is compared; the two default runs above ran all 100 steps)
-    "restarts, rate 2.9e-5": ("restarts", 2.9e-5, ["--continuation", "off", "--steps", 20]),
-    "restarts, rate 3.1e-5": ("restarts", 3.1e-5, ["--continuation", "off", "--steps", 20]),
+    "restarts, rate 2.9e-5": ("restarts", 2.9e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),
+    "restarts, rate 3.1e-5": ("restarts", 3.1e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),
 }
-# the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py): (method, file)
-COMMITTED = {"default": ("default", "paper_scale_default.csv"), "restarts": ("restarts", "paper_scale_restarts.csv"),
-             "default 2 ranks": ("default", "paper_scale_default_2_ranks.csv")}
+# the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
+COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default"}
 EARLIER = "earlier run (9d881ea)"
 CURVES = "paper_realisations_curves.csv"
 LIMIT = 0.02  # floor 2 compares to 2 % axial strain
@@ -91,8 +90,8 @@ def run(name):
 def all_runs():
     """{name: (method, DEM rate, columns)} of the earlier run, the committed runs and the kept runs."""
     runs = {EARLIER: ("earlier", 3e-5, columns(read_rows("paper_scale.csv")))}
-    for n, (method, f) in COMMITTED.items():
-        runs[f"{n}, rate 3e-5"] = (method, 3e-5, columns(read_rows(f)))
+    for n, method in COMMITTED.items():
+        runs[f"{n}, rate 3e-5"] = (method, 3e-5, columns(read_rows(f"paper_scale_{result_stem(n)}.csv")))
     for n, c in kept_curves().items():
         runs[n] = (RUNS[n][0], RUNS[n][1], c)
     return runs
