@@ -2,30 +2,73 @@
 
 Writes ``OUT/render/fields_<field>.png`` (the deformed specimen coloured by accumulated deviatoric strain,
 void ratio and particle rotation: the paper's Fig. 5) and ``OUT/render/force_chains_<name>.png`` for the
-micro output's RVEs at the last step (Fig. 6), by running :mod:`coupling.paraview_scenes` in ``pvpython``
-under ``xvfb-run`` when there is no display (ParaView cannot render off screen without one here).
+micro output's RVEs at the last step (Fig. 6), by running :mod:`coupling.paraview_scenes` in ``pvpython``.
+With no display, it starts its own virtual X server (``Xvfb -displayfd``: the server takes a free display
+number itself, so concurrent runs cannot race for one) for each attempt, since ParaView cannot render off screen
+without one here. pvpython's output of the last attempt is kept in ``OUT/render/pvpython.log``.
 """
 import argparse
+import contextlib
 import glob
 import os
+import select
 import shutil
 import subprocess
 import sys
+import time
+
+from yade_rve.files import atomic_write_text
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def command():
-    """The command that runs the pvpython scene script, or None with the reason it cannot run."""
+    """The pvpython command and the Xvfb one (None with a display), or (None, None, the reason it cannot run)."""
     pvpython = shutil.which("pvpython")
     if pvpython is None:
-        return None, "pvpython not found (Debian package paraview)"
+        return None, None, "pvpython not found (Debian package paraview)"
     if os.environ.get("DISPLAY"):
-        return [pvpython], None
-    xvfb = shutil.which("xvfb-run")
+        return [pvpython], None, None
+    xvfb = shutil.which("Xvfb")
     if xvfb is None:
-        return None, "no display and no xvfb-run (Debian packages xvfb, xauth)"
-    return [xvfb, "-a", pvpython], None
+        return None, None, "no display and no Xvfb (Debian package xvfb)"
+    return [pvpython], [xvfb, "-screen", "0", "1920x1080x24", "-nolisten", "tcp", "-noreset"], None
+
+
+@contextlib.contextmanager
+def display(xvfb, timeout=30):
+    """The X display to render on: the present one (``xvfb`` None), or a new Xvfb's, stopped on exit."""
+    if xvfb is None:
+        yield os.environ["DISPLAY"]
+        return
+    r, w = os.pipe()
+    server = subprocess.Popen(xvfb + ["-displayfd", str(w)], pass_fds=(w,), stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    os.close(w)
+    try:
+        number = b""
+        t_end = time.monotonic() + timeout
+        while not number.endswith(b"\n") and time.monotonic() < t_end:
+            if not select.select([r], [], [], max(t_end - time.monotonic(), 0))[0]:
+                break
+            chunk = os.read(r, 16)
+            if not chunk:
+                break
+            number += chunk
+        if not number.strip().isdigit():
+            server.kill()
+            err = server.communicate()[1].decode(errors="replace").strip()
+            raise OSError(f"Xvfb did not start: {err if len(err) < 1200 else err[:500] + ' ... ' + err[-600:]}")
+        yield f":{number.strip().decode()}"
+    finally:
+        os.close(r)
+        if server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(10)
+            except subprocess.TimeoutExpired:
+                server.kill()
+                server.wait()
 
 
 def last_step_micro_names(out):
@@ -46,21 +89,34 @@ def pvpython_env():
     return env
 
 
-def render(out, timeout=600):
-    """Render the run in ``out``; return (the PNG paths, None) or ([], why not)."""
-    cmd, why = command()
-    if cmd is None:
+def render(out, timeout=600, attempts=3):
+    """Render the run in ``out``; return (the PNG paths, None) or ([], why not). Each attempt has its own X server;
+    a failed one is retried (a virtual display or pvpython can fail for reasons outside the run)."""
+    pvpython, xvfb, why = command()
+    if pvpython is None:
         return [], why
     if not os.path.exists(os.path.join(out, "fields.xdmf")):
         return [], f"{out}/fields.xdmf is missing"
     render_dir = os.path.join(out, "render")
-    for attempt in range(2):  # xvfb-run -a can lose the race for a display number to a concurrent run: retry once
-        p = subprocess.run(cmd + [os.path.join(HERE, "paraview_scenes.py"), out, render_dir,
-                                  *last_step_micro_names(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                           text=True, timeout=timeout, env=pvpython_env(), stdin=subprocess.DEVNULL)
-        if p.returncode == 0 and "RENDERED" in p.stdout:
+    os.makedirs(render_dir, exist_ok=True)
+    for attempt in range(1, attempts + 1):
+        try:
+            with display(xvfb) as name:
+                p = subprocess.run(pvpython + [os.path.join(HERE, "paraview_scenes.py"), out, render_dir,
+                                               *last_step_micro_names(out)], stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True, timeout=timeout,
+                                   env=dict(pvpython_env(), DISPLAY=name), stdin=subprocess.DEVNULL)
+            output, code = p.stdout, p.returncode
+        except OSError as e:
+            output, code = str(e), None
+        except subprocess.TimeoutExpired:
+            output, code = f"timed out after {timeout} s", None
+        atomic_write_text(os.path.join(render_dir, "pvpython.log"), f"attempt {attempt}, exit {code}\n{output}")
+        if code == 0 and "RENDERED" in output:
             return sorted(glob.glob(os.path.join(render_dir, "*.png"))), None
-    return [], f"pvpython failed ({p.returncode}): {p.stdout[-1500:]}"
+        if output.startswith("timed out"):
+            break  # a hung render is not retried: that would only multiply the wait
+    return [], f"pvpython failed {attempt} time(s) (exit {code}; {render_dir}/pvpython.log): {output[-1500:]}"
 
 
 def main(argv=None):

@@ -199,7 +199,7 @@ def pictures(out, log):
     t0 = time.perf_counter()
     pngs, why = render.render(out)
     if why:
-        log(f"  no pictures rendered ({why}); install paraview, xvfb and xauth, then: "
+        log(f"  no pictures rendered ({why}); install paraview and xvfb, then: "
             f"scripts/py -m coupling.render {out}")
     else:
         log(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} in {time.perf_counter() - t0:.1f} s")

@@ -142,17 +142,38 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
 
 @pytest.mark.slow
 def test_pictures_of_the_last_step_are_rendered(short_run):
-    """The run ends with ParaView renders (coupling.render, pvpython under xvfb-run): the deformed specimen
+    """The run ends with ParaView renders (coupling.render, pvpython on its own Xvfb): the deformed specimen
     coloured by three cell fields and the force chains of the micro output's RVEs at the last step."""
     import matplotlib.image
     out, log = short_run
     names = {f"fields_{f}.png" for f in ("deviatoric_strain", "void_ratio", "particle_rotation")}
     names |= {f"force_chains_{role}_step3.png" for role in ("least_sheared", "most_sheared", "most_dilated")}
-    assert {p.name for p in (out / "render").glob("*.png")} == names and "rendered 6 pictures" in log
+    why = [line for line in log.splitlines() if "pictures rendered" in line]
+    assert {p.name for p in (out / "render").glob("*.png")} == names and "rendered 6 pictures" in log, why
     for name in names:
         img = matplotlib.image.imread(out / "render" / name)[..., :3]
         colours = len(np.unique((img.reshape(-1, 3) * 255).astype(int), axis=0))
         assert img.shape[0] >= 700 and colours > 20, (name, img.shape, colours)  # a picture, not a blank frame
+
+
+def test_each_render_gets_its_own_x_server_and_a_failed_one_is_named():
+    """coupling.render.display: two at once get different displays (Xvfb -displayfd picks a free one), each
+    served by a live Xvfb (its socket accepts a connection) that is stopped on exit; an Xvfb that cannot start raises OSError
+    with Xvfb's own message."""
+    import socket
+    from coupling.render import display
+
+    def serving(d):
+        with socket.socket(socket.AF_UNIX) as c:
+            return c.connect_ex(f"/tmp/.X11-unix/X{d[1:]}") == 0
+
+    xvfb = [shutil_which("Xvfb"), "-screen", "0", "640x480x24", "-nolisten", "tcp"]
+    with display(xvfb) as a, display(xvfb) as b:
+        assert a != b and serving(a) and serving(b)
+    assert not serving(a) and not serving(b)
+    with pytest.raises(OSError, match="Xvfb did not start.*nosuchoption"):
+        with display(xvfb + ["-nosuchoption"]):
+            pass
 
 
 def test_fields_xdmf_is_one_dataset_per_step(short_run):
