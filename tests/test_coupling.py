@@ -206,7 +206,7 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
         # continued evaluations re-run a quarter of the step's DEM path where the fork workers hold its branch
         # point; the restore trials and yade-batch jobs run it from the converged states (the same answers)
         assert np.all(runs["fork"]["dem_work"][1:] < 0.7 * off["dem_work"][1:])
-    for ref, others in (("fork", ("batch", "restore")), ("fork-c", ("batch-c", "restore-c"))):
+    for ref, others in (("fork", ("batch", "restore")), ("fork-off", ("batch-off", "restore-off"))):
         for other in (others if ref in runs else ()):
             tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
             for col in runs[ref]:  # (continued: only the fork workers save DEM work)
