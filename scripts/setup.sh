@@ -3,7 +3,7 @@
 # The single list: the Dockerfile runs this same script.
 set -eu
 PACKAGES="python3-dolfinx yade python3-mpi4py python3-h5py python3-meshio python3-numpy
-python3-matplotlib python3-pytest python3-pyflakes python3-gmsh paraview xvfb"
+python3-matplotlib python3-pytest python3-pytest-xdist python3-pyflakes python3-gmsh paraview xvfb"
 missing=""
 for p in $PACKAGES; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -25,7 +25,7 @@ def test_ci_runs_exactly_the_readme_test_command():
 def test_setup_lists_every_package():
     text = (ROOT / "scripts" / "setup.sh").read_text()
     for p in ("python3-dolfinx", "yade", "python3-mpi4py", "python3-h5py", "python3-meshio", "python3-numpy",
-              "python3-matplotlib", "python3-pytest", "python3-gmsh", "paraview", "xvfb"):
+              "python3-matplotlib", "python3-pytest", "python3-pytest-xdist", "python3-gmsh", "paraview", "xvfb"):
         assert re.search(rf"(^|[\s\"]){re.escape(p)}(\s|\")", text), p
 
 
