@@ -63,14 +63,17 @@ LIMIT = 0.02  # floor 2 compares to 2 % axial strain
 FLOOR = 0.005
 
 
-def kept_curves():
-    """{run: columns} of the runs in paper_realisations_curves.csv."""
-    if not os.path.exists(os.path.join(RESULTS, CURVES)):
-        return {}
+def kept_rows():
+    """The rows of paper_realisations_curves.csv ([] before the first run ends)."""
+    return read_rows(CURVES) if os.path.exists(os.path.join(RESULTS, CURVES)) else []
+
+
+def kept_curves(rows):
+    """{run: columns} of the curve rows ``rows`` (kept_rows)."""
     out = {}
-    for r in read_rows(CURVES):
+    for r in rows:
         out.setdefault(r["run"], []).append(r)
-    return {n: columns(rows) for n, rows in out.items()}
+    return {n: columns(rs) for n, rs in out.items()}
 
 
 def run(name):
@@ -92,7 +95,7 @@ def all_runs():
     runs = {EARLIER: ("earlier", 3e-5, columns(read_rows("paper_scale.csv")))}
     for n, method in COMMITTED.items():
         runs[f"{n}, rate 3e-5"] = (method, 3e-5, columns(read_rows(f"paper_scale_{result_stem(n)}.csv")))
-    for n, c in kept_curves().items():
+    for n, c in kept_curves(kept_rows()).items():
         runs[n] = (RUNS[n][0], RUNS[n][1], c)
     return runs
 
@@ -172,11 +175,11 @@ def main():
             if n not in RUNS:
                 raise SystemExit(f"unknown run {n!r}; choose from {', '.join(RUNS)}")
         for n in names:
-            kept = kept_curves()
-            if n in kept:
+            rows = kept_rows()
+            if any(r["run"] == n for r in rows):
                 print(f"{n}: kept in {CURVES}, not run again", flush=True)
                 continue
-            write_rows(CURVES, (read_rows(CURVES) if kept else []) + run(n))
+            write_rows(CURVES, rows + run(n))
     report()
 
 

@@ -100,6 +100,7 @@ def render(out, timeout=600, attempts=3):
     render_dir = os.path.join(out, "render")
     os.makedirs(render_dir, exist_ok=True)
     for attempt in range(1, attempts + 1):
+        hung = False
         try:
             with display(xvfb) as name:
                 p = subprocess.run(pvpython + [os.path.join(HERE, "paraview_scenes.py"), out, render_dir,
@@ -110,11 +111,11 @@ def render(out, timeout=600, attempts=3):
         except OSError as e:
             output, code = str(e), None
         except subprocess.TimeoutExpired:
-            output, code = f"timed out after {timeout} s", None
+            output, code, hung = f"timed out after {timeout} s", None, True
         atomic_write_text(os.path.join(render_dir, "pvpython.log"), f"attempt {attempt}, exit {code}\n{output}")
         if code == 0 and "RENDERED" in output:
             return sorted(glob.glob(os.path.join(render_dir, "*.png"))), None
-        if output.startswith("timed out"):
+        if hung:
             break  # a hung render is not retried: that would only multiply the wait
     return [], f"pvpython failed {attempt} time(s) (exit {code}; {render_dir}/pvpython.log): {output[-1500:]}"
 
