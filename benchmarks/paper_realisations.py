@@ -11,6 +11,8 @@ yardstick itself:
   more or less per evaluation: the same method, as accurate on the single element, another path through the
   RVEs' noise), for the default (continued evaluations) and for restarts (``--continuation off``, the earlier
   run's method).
+* the default with a longer tail (``--tail 0.5``, ``--tail 1.0``), to 2 %: how the continued path's bend
+  towards the corrected increment moves the peak step (2.0 %), where the runs differ most.
 
 Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv) included.
@@ -54,6 +56,10 @@ RUNS = {  # name: (method, DEM rate, options)
     # (to 2 % only: what is compared; the two default runs above ran all 100 steps)
     "restarts, rate 2.9e-5": ("restarts", 2.9e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),
     "restarts, rate 3.1e-5": ("restarts", 3.1e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),
+    # the default with a longer tail (1.0: every continued evaluation re-runs the whole path from the converged
+    # state but its lag step, the restarts' DEM work): what the continued path's bend does at the peak, to 2 %
+    "default, tail 0.5": ("tail", 3e-5, ["--tail", 0.5, "--steps", 20]),
+    "default, tail 1.0": ("tail", 3e-5, ["--tail", 1.0, "--steps", 20]),
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
 COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default"}
@@ -136,13 +142,15 @@ def chart(runs, table, tight):
     base = tight or EARLIER
     ref = runs[base][2]
     ref_qp = ref["q"] / ref["p"]
-    colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red"}
+    colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
+              "tail": "tab:green"}
     for n, (method, rate, c) in runs.items():
         if n == base:
             continue
         k = min(len(c["q"]), len(ref_qp))
         e = -ref["axial_strain"][1:k]
-        style = "-." if "ranks" in n else "-" if rate == 3e-5 else ("--" if rate < 3e-5 else ":")
+        style = ("-." if "ranks" in n else "--" if "tail 1" in n else "-" if rate == 3e-5
+                 else ("--" if rate < 3e-5 else ":"))
         ax1.plot(100 * e, 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1), style, color=colour[method],
                  label=n, lw=1.4 if method == "earlier" else 1.0)
     ax1.axhline(0, color="k", lw=0.6)
