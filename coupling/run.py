@@ -159,7 +159,7 @@ def run(specimen, args, title):
             sys.exit(code)
     fields.close()
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
-                  checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=args.steps - first,
+                  checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=k - first,
                   **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
     summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}

@@ -1,5 +1,7 @@
 """Cyclic simple shear (issue 8): stress-controlled reversals, constant-volume mean-stress decay,
 and the single-element run against the pure-DEM cyclic test of the same RVE."""
+import json
+
 import numpy as np
 import pytest
 
@@ -30,6 +32,8 @@ def test_stress_controlled_run_reverses_at_the_amplitude(tmp_path, cache):
     assert np.max(np.abs(r["normal_stress"] + 1e5)) < 0.03e5
     # no liquefaction: p stays above 5 % of its initial value and the run says none happened
     assert r["p"].min() > 0.05 * r["p"][0] and r["liquefied"].max() == 0 and "liquefied since" not in log
+    # timing.json counts the load steps that ran (the run ends at its last turn, not at --steps)
+    assert json.load(open(out / "timing.json"))["steps"] == len(r["step"]) - 1
 
 
 @pytest.mark.slow

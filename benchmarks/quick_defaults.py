@@ -1,0 +1,109 @@
+"""Every demo's quick default as a user runs it: the whole command, its default outputs, time and DEM work.
+
+The README's table of demos and its scene sections quote these figures; this script measures them again on
+the present code (``scripts/py demos/<demo>.py --out DIR``, nothing else: pure-DEM reference, micro output,
+checkpoints and pictures included, one demo after another on this machine).  For each demo it records the
+whole command's wall time (and how many RVEs it had to prepare first: a cold cache's one-time cost, which the
+README's times leave out), timing.json's figures (load steps, RVE evaluations, DEM work per step, checkpoint
+time) and the demo's own result lines (what it prints after its run: the comparison with pure DEM, the
+bearing pressure, the earth pressures...), to benchmarks/results/quick_defaults.csv; each demo's
+response.csv is kept as benchmarks/results/quick_<demo>_response.csv (quick_<demo>_<run>_response.csv for a
+demo of several runs).
+
+Usage: scripts/py benchmarks/quick_defaults.py [DEMO ...]   (about 15 min for all; default: all demos but
+       single_element, whose check is benchmarks/accuracy.py's)
+"""
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+
+DEMOS = ("biaxial", "cyclic_simple_shear", "cavity_inflation", "footing", "retaining_wall", "triaxial",
+         "undrained_biaxial")
+
+
+def result_lines(log):
+    """The lines a demo prints after its run(s) ended: those after each "done in" line, without the
+    progress (indented) lines and the "done in" lines themselves."""
+    out, after = [], False
+    for line in log.splitlines():
+        if line.startswith("done in"):
+            after = True
+            continue
+        if after and line.strip() and not line.startswith(" "):
+            out.append(line.strip())
+    return out
+
+
+def timings(out):
+    """The summed timing.json figures of a demo's run(s) in ``out`` (the retaining wall runs two)."""
+    keys = ("steps", "iterations", "checkpoint_seconds")
+    total, work, steps = dict.fromkeys(keys, 0.0), [], 0
+    for path in sorted(glob.glob(os.path.join(out, "**", "timing.json"), recursive=True)):
+        t = json.load(open(path))
+        for k in keys:
+            total[k] += float(t.get(k, 0.0))
+        if "dem_work_mean" in t:
+            work.append((t["dem_work_mean"] * t["steps"], t.get("dem_work_max", float("nan"))))
+            steps += t["steps"]
+    total["dem_work_mean"] = sum(w for w, _ in work) / steps if steps else float("nan")
+    total["dem_work_max"] = max((m for _, m in work), default=float("nan"))
+    return total
+
+
+def cached_rves():
+    """The prepared RVEs in the cache (coupling.rve_files.cache_dir): a run that prepares one pays for it once."""
+    from coupling.rve_files import cache_dir
+    return set(glob.glob(os.path.join(cache_dir(), "rve_*.xml.bz2")))
+
+
+def run(demo, work):
+    """Run demo ``demo``'s quick default in ``work``; return its row."""
+    out = os.path.join(work, demo)
+    cmd = [PY, os.path.join(ROOT, "demos", demo + ".py"), "--out", out]
+    print("running", " ".join(cmd[1:]), flush=True)
+    before = cached_rves()
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seconds = time.perf_counter() - t0
+    prepared = len(cached_rves() - before)
+    if p.returncode != 0:
+        raise SystemExit(f"{demo} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+    lines = result_lines(p.stdout)
+    for line in lines:
+        print("   ", line)
+    t = timings(out)
+    print(f"{demo}: {seconds:.0f} s ({prepared} RVEs prepared), {t['steps']:.0f} steps, {t['iterations']:.0f} RVE evaluations, DEM work "
+          f"{t['dem_work_mean']:.2f} (max {t['dem_work_max']:.2f})", flush=True)
+    for path in sorted(glob.glob(os.path.join(out, "**", "response.csv"), recursive=True)):
+        run_dir = os.path.relpath(os.path.dirname(path), out)  # "." or a run's folder (the wall's active, ...)
+        if "work" in run_dir.split(os.sep):  # a run's scratch (its pure-DEM reference's own files)
+            continue
+        stem = demo if run_dir == "." else f"{demo}_{run_dir.replace(os.sep, '_')}"
+        shutil.copyfile(path, os.path.join(RESULTS, f"quick_{stem}_response.csv"))
+    return dict(demo=demo, command_seconds=seconds, rves_prepared=prepared, **t, result=" | ".join(lines))
+
+
+def main():
+    names = sys.argv[1:] or list(DEMOS)
+    for n in names:
+        if not os.path.exists(os.path.join(ROOT, "demos", n + ".py")):
+            raise SystemExit(f"unknown demo {n!r}; choose from {', '.join(DEMOS)}")
+    path = os.path.join(RESULTS, "quick_defaults.csv")
+    kept = {r["demo"]: r for r in read_rows("quick_defaults.csv")} if os.path.exists(path) else {}
+    with tempfile.TemporaryDirectory() as work:
+        for n in names:
+            kept[n] = run(n, work)
+            write_rows("quick_defaults.csv", [kept[d] for d in DEMOS if d in kept]
+                       + [r for d, r in kept.items() if d not in DEMOS])
+
+
+if __name__ == "__main__":
+    main()
