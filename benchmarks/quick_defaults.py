@@ -12,6 +12,7 @@ demo of several runs).
 
 Usage: scripts/py benchmarks/quick_defaults.py [DEMO ...]   (about 15 min for all; default: all demos but
        single_element, whose check is benchmarks/accuracy.py's)
+       scripts/py benchmarks/quick_defaults.py --report     (quick_defaults.png from the CSV)
 """
 import glob
 import json
@@ -27,6 +28,9 @@ from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
 
 DEMOS = ("biaxial", "cyclic_simple_shear", "cavity_inflation", "footing", "retaining_wall", "triaxial",
          "undrained_biaxial")
+# the whole-command times the README first quoted (s, the commit that measured them; single runs, not re-run)
+FIRST_QUOTED = {"biaxial": (27, "f127a92"), "footing": (232, "c777aec"), "retaining_wall": (92, "417ca67"),
+                "triaxial": (97, "bb8f015"), "undrained_biaxial": (314, "35e0a46")}
 
 
 def result_lines(log):
@@ -91,7 +95,35 @@ def run(demo, work):
     return dict(demo=demo, command_seconds=seconds, rves_prepared=prepared, **t, result=" | ".join(lines))
 
 
+def chart(rows):
+    """quick_defaults.png: each demo's whole-command time (with the README's first-quoted one) and DEM work."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from runner import write_figure
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    names = [r["demo"] for r in rows]
+    x = range(len(rows))
+    ax1.bar(x, [r["command_seconds"] for r in rows], color="tab:blue", label="this run (benchmarks/quick_defaults.py)")
+    first = [(i, FIRST_QUOTED[n][0]) for i, n in enumerate(names) if n in FIRST_QUOTED]
+    ax1.plot([i for i, _ in first], [t for _, t in first], "kD", label="first quoted in the README")
+    ax1.set_ylabel("whole command (s, 2 cores)")
+    ax1.legend(fontsize=8)
+    w = 0.4
+    ax2.bar([i - w / 2 for i in x], [r["dem_work_mean"] for r in rows], w, color="tab:green", label="mean")
+    ax2.bar([i + w / 2 for i in x], [r["dem_work_max"] for r in rows], w, color="tab:olive", label="largest step")
+    ax2.set_ylabel("DEM work per load step (evaluations)")
+    ax2.legend(fontsize=8)
+    for ax in (ax1, ax2):
+        ax.set_xticks(list(x))
+        ax.set_xticklabels([n.replace("_", " ") for n in names], rotation=30, ha="right", fontsize=8)
+    fig.suptitle("every demo's quick default as a user runs it (default outputs included)", fontsize=9)
+    write_figure(fig, "quick_defaults.png")
+
+
 def main():
+    if sys.argv[1:] == ["--report"]:
+        return chart(read_rows("quick_defaults.csv"))
     names = sys.argv[1:] or list(DEMOS)
     for n in names:
         if not os.path.exists(os.path.join(ROOT, "demos", n + ".py")):
@@ -103,6 +135,7 @@ def main():
             kept[n] = run(n, work)
             write_rows("quick_defaults.csv", [kept[d] for d in DEMOS if d in kept]
                        + [r for d, r in kept.items() if d not in DEMOS])
+    chart(read_rows("quick_defaults.csv"))
 
 
 if __name__ == "__main__":
