@@ -28,13 +28,12 @@ import argparse
 import csv
 import json
 import os
-import subprocess
 import sys
 import tempfile
-import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RESULTS = os.path.join(ROOT, "benchmarks", "results")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from runner import RESULTS, ROOT, timed_command  # noqa: E402
+
 PARTS = [("stepping_bound", "DEM stepping / workers (the bound)"),
          ("rve_other_seconds", "RVE deformation set-up + homogenisation / workers"),
          ("restore_seconds_per_worker", "RVE state restore / workers"),
@@ -51,11 +50,7 @@ def run_case(name, opts, work):
     cmd = [os.path.join(ROOT, "scripts", "py"), os.path.join(ROOT, "demos", "biaxial.py"), "--out", out,
            "--overwrite", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts]
     print("running", name, " ".join(opts), flush=True)
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    process_wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        raise SystemExit(f"{name} failed:\n{p.stdout[-3000:]}")
+    _, process_wall = timed_command(cmd, name)
     t = json.load(open(os.path.join(out, "timing.json")))
     w = max(t.get("farm_workers", 1), 1)
     dem, stepping, restore = t["farm_dem_seconds"], t["farm_stepping_seconds"], t["farm_restore_seconds"]

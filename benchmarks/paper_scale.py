@@ -15,15 +15,13 @@ Usage: scripts/py benchmarks/paper_scale.py default restarts      (about 10 to 2
 """
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, qp_error, read_rows, write_figure, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows  # noqa: E402
 
 VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": []}
 RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
@@ -63,11 +61,7 @@ def main():
             if n in RANKS:
                 cmd = [shutil.which("mpirun"), "-n", str(RANKS[n]), "--oversubscribe", *cmd]
             print("running", " ".join([os.path.basename(cmd[0]), *cmd[1:]]), flush=True)
-            t0 = time.perf_counter()
-            p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            wall = time.perf_counter() - t0
-            if p.returncode != 0:
-                raise SystemExit(f"{n} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+            _, wall = timed_command(cmd, n)
             shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{stem}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
             resp = columns(read_rows(f"paper_scale_{stem}.csv"))

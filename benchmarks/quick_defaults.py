@@ -18,13 +18,11 @@ import glob
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, read_rows, timed_command, write_rows  # noqa: E402
 
 DEMOS = ("biaxial", "cyclic_simple_shear", "cavity_inflation", "footing", "retaining_wall", "triaxial",
          "undrained_biaxial")
@@ -74,18 +72,14 @@ def run(demo, work):
     cmd = [PY, os.path.join(ROOT, "demos", demo + ".py"), "--out", out]
     print("running", " ".join(cmd[1:]), flush=True)
     before = cached_rves()
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    seconds = time.perf_counter() - t0
+    log, seconds = timed_command(cmd, demo)
     prepared = len(cached_rves() - before)
-    if p.returncode != 0:
-        raise SystemExit(f"{demo} failed ({p.returncode}):\n{p.stdout[-3000:]}")
-    lines = result_lines(p.stdout)
+    lines = result_lines(log)
     for line in lines:
         print("   ", line)
     t = timings(out)
-    print(f"{demo}: {seconds:.0f} s ({prepared} RVEs prepared), {t['steps']:.0f} steps, {t['iterations']:.0f} RVE evaluations, DEM work "
-          f"{t['dem_work_mean']:.2f} (max {t['dem_work_max']:.2f})", flush=True)
+    print(f"{demo}: {seconds:.0f} s ({prepared} RVEs prepared), {t['steps']:.0f} steps, {t['iterations']:.0f} RVE "
+          f"evaluations, DEM work {t['dem_work_mean']:.2f} (max {t['dem_work_max']:.2f})", flush=True)
     for path in sorted(glob.glob(os.path.join(out, "**", "response.csv"), recursive=True)):
         run_dir = os.path.relpath(os.path.dirname(path), out)  # "." or a run's folder (the wall's active, ...)
         if "work" in run_dir.split(os.sep):  # a run's scratch (its pure-DEM reference's own files)
@@ -104,7 +98,8 @@ def chart(rows):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     names = [r["demo"] for r in rows]
     x = range(len(rows))
-    ax1.bar(x, [r["command_seconds"] for r in rows], color="tab:blue", label="this run (benchmarks/quick_defaults.py)")
+    ax1.bar(x, [r["command_seconds"] for r in rows], color="tab:blue",
+            label="this run (benchmarks/quick_defaults.py)")
     first = [(i, FIRST_QUOTED[n][0]) for i, n in enumerate(names) if n in FIRST_QUOTED]
     ax1.plot([i for i, _ in first], [t for _, t in first], "kD", label="first quoted in the README")
     ax1.set_ylabel("whole command (s, 2 cores)")

@@ -31,6 +31,18 @@ def run_demo(demo, out, opts, check=True):
             json.load(open(timing)) if os.path.exists(timing) else {}, p.stdout)
 
 
+def timed_command(cmd, name):
+    """Run the command ``cmd`` (its output captured); return (its output, its wall seconds), or exit naming
+    ``name`` with the output's end if it failed."""
+    import time
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seconds = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"{name} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+    return p.stdout, seconds
+
+
 def yade_reference(rve, out, *opts):
     """Pure-DEM reference on ``rve`` (``python -m yade_rve reference``); return its columns."""
     from coupling.rve_files import yade_rve
