@@ -41,11 +41,8 @@ from mpi4py import MPI
 from yade_rve.files import read_csv, save_figure
 
 from .conditions import Dirichlet, Pressure
-from .specimen import Specimen
+from .specimen import Q9_NODES, Specimen
 
-# DOLFINx's local node order of a nine-node quadrilateral (tensor-product vertices, then the edges
-# (v0 v1), (v0 v2), (v1 v3), (v2 v3), then the centre), as (i, j) offsets on a 2 x 2 node block
-Q9_NODES = ((0, 0), (2, 0), (0, 2), (2, 2), (1, 0), (0, 1), (2, 1), (1, 2), (1, 1))
 
 
 def ring_radii(r_in, r_out, nr, grading=None):

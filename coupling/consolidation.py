@@ -73,7 +73,7 @@ def run_column(column, cells, dt, times, comm=None, log=None):
     from .porous import PoreFluid, PoroSolver
     from .specimen import rectangle_edges, rectangle_mesh
     comm = comm or MPI.COMM_WORLD
-    msh = rectangle_mesh(comm, column.width, column.height, 1, cells)
+    msh = rectangle_mesh(comm, column.width, column.height, 1, cells, degree=2)
     fluid = PoreFluid(pore_pressure=0.0, bulk_modulus=column.bulk_modulus, permeability=column.kappa,
                       time_step=dt, drained=("top",), kozeny_carman=False, porosity=column.porosity)
     bcs = [Dirichlet("left", 0, 0.0), Dirichlet("right", 0, 0.0), Dirichlet("bottom", 1, 0.0)]

@@ -61,7 +61,7 @@ class RetainingWallSpecimen(Specimen):
 
     def mesh(self, comm):
         if "mesh" not in self._cache:
-            msh = rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
+            msh = rectangle_mesh(comm, self.width, self.height, self.nx, self.ny, self.geometry_degree)
             x = msh.geometry.x
             x[:, 1] = graded_rows(x[:, 1], self.height, self.base_height, self.ny)
             self._cache["mesh"] = msh

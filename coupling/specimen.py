@@ -11,8 +11,47 @@ import numpy as np
 from dolfinx import mesh as dmesh
 
 
-def rectangle_mesh(comm, width, height, nx, ny):
-    """nx x ny quadrilaterals on [0, width] x [0, height] (m)."""
+# DOLFINx's local node order of the degree-2 Lagrange cells, as offsets on a block of 3 x 3 (x 3) nodes:
+# the vertices in tensor-product order, then the midpoints of the reference cell's edges (quadrilateral:
+# v0v1, v0v2, v1v3, v2v3), then (hexahedron) the centres of its faces, then the cell's centre
+Q9_NODES = ((0, 0), (2, 0), (0, 2), (2, 2), (1, 0), (0, 1), (2, 1), (1, 2), (1, 1))
+_HEX_VERTICES = [(2 * i, 2 * j, 2 * k) for k in (0, 1) for j in (0, 1) for i in (0, 1)]
+_HEX_EDGES = ((0, 1), (0, 2), (0, 4), (1, 3), (1, 5), (2, 3), (2, 6), (3, 7), (4, 5), (4, 6), (5, 7), (6, 7))
+_HEX_FACES = ((0, 1, 2, 3), (0, 1, 4, 5), (0, 2, 4, 6), (1, 3, 5, 7), (2, 3, 6, 7), (4, 5, 6, 7))
+H27_NODES = tuple(_HEX_VERTICES + [tuple(np.mean([_HEX_VERTICES[v] for v in e], axis=0).astype(int)) for e in
+                                   _HEX_EDGES + _HEX_FACES] + [(1, 1, 1)])
+
+
+def lagrange2_grid(comm, coordinates):
+    """Degree-2 Lagrange mesh (nine-node quadrilaterals, 27-node hexahedra) of the tensor-product grid
+    whose node coordinates (m) along each axis are ``coordinates`` (one array of 2 n + 1 values per axis:
+    element boundaries and midpoints).  Built on rank 0 and distributed."""
+    import ufl
+    dim = len(coordinates)
+    cell = {2: ufl.quadrilateral, 3: ufl.hexahedron}[dim]
+    domain = ufl.Mesh(ufl.VectorElement("Q", cell, 2))
+    if comm.rank == 0:
+        shape = [len(c) for c in coordinates]
+        x = np.column_stack([g.ravel(order="F") for g in np.meshgrid(*coordinates, indexing="ij")])
+        node = lambda idx: int(np.ravel_multi_index(idx, shape, order="F"))  # noqa: E731
+        offsets = Q9_NODES if dim == 2 else H27_NODES
+        cells = np.array([[node(tuple(2 * np.array(c) + o)) for o in offsets]
+                          for c in np.ndindex(*[(n - 1) // 2 for n in shape])], dtype=np.int64)
+    else:
+        x, cells = np.zeros((0, dim)), np.zeros((0, 3 ** dim), dtype=np.int64)
+    return dmesh.create_mesh(comm, cells, x, domain)
+
+
+def grid_nodes(length, n, degree):
+    """The degree * n + 1 equally spaced node coordinates on [0, length] (m)."""
+    return np.linspace(0.0, length, degree * n + 1)
+
+
+def rectangle_mesh(comm, width, height, nx, ny, degree=1):
+    """nx x ny quadrilaterals on [0, width] x [0, height] (m); ``degree`` 2: nine-node geometry, for
+    quadratic displacements (the mesh then follows them at its edge and centre nodes too)."""
+    if degree == 2:
+        return lagrange2_grid(comm, [grid_nodes(width, nx, 2), grid_nodes(height, ny, 2)])
     return dmesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([width, height])], [nx, ny],
                                   dmesh.CellType.quadrilateral)
 
@@ -33,6 +72,12 @@ class Specimen:
 
     def platens(self):
         return []
+
+    @property
+    def geometry_degree(self):
+        """Degree of the mesh geometry: that of the displacement element (2 for eight- and nine-node
+        quadrilaterals, 20-node hexahedra), so that the updated-Lagrangian mesh follows the displacement."""
+        return self.element[1]
 
     def control(self, solver):
         """(fraction of the prescribed increments for the next load step, check callable or None)."""
@@ -72,4 +117,4 @@ class RectangleSpecimen(Specimen):
     pressure: float = 1.0e5
 
     def mesh(self, comm):
-        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny)
+        return rectangle_mesh(comm, self.width, self.height, self.nx, self.ny, self.geometry_degree)

@@ -20,11 +20,15 @@ from dolfinx import mesh as dmesh
 
 from . import voigt
 from .conditions import Dirichlet, Pressure
-from .specimen import Specimen
+from .specimen import Specimen, grid_nodes, lagrange2_grid
 
 
-def box_mesh(comm, width, depth, height, nx, ny, nz):
-    """nx x ny x nz hexahedra on [0, W] x [0, D] x [0, H] (m)."""
+def box_mesh(comm, width, depth, height, nx, ny, nz, degree=1):
+    """nx x ny x nz hexahedra on [0, W] x [0, D] x [0, H] (m); ``degree`` 2: 27-node geometry, for quadratic
+    displacements (20-node serendipity), which the mesh then follows at its edge, face and centre nodes."""
+    if degree == 2:
+        return lagrange2_grid(comm, [grid_nodes(length, n, 2) for length, n in
+                                     ((width, nx), (depth, ny), (height, nz))])
     return dmesh.create_box(comm, [np.zeros(3), np.array([width, depth, height])], [nx, ny, nz],
                             dmesh.CellType.hexahedron)
 
@@ -55,7 +59,7 @@ class TriaxialSpecimen(Specimen):
     dim = 3
 
     def mesh(self, comm):
-        return box_mesh(comm, self.width, self.depth, self.height, self.nx, self.ny, self.nz)
+        return box_mesh(comm, self.width, self.depth, self.height, self.nx, self.ny, self.nz, self.geometry_degree)
 
     def boundaries(self):
         tol = 1e-9 * max(self.width, self.depth, self.height)

@@ -9,6 +9,9 @@ Usage: elastic_check.py CHECK [FAMILY DEGREE QDEGREE]  (default CG 1 2: Q1 with 
 * ``triaxial``: 3 steps of the homogeneous 3D triaxial test (a 2 x 2 x 3 box of hexahedra, smooth platens,
   follower pressure on the four sides): lateral strain and axial stress against the closed form
   ex = ey = -nu ez (Hencky), szz = -p + E ez;
+* ``follow``: the eight-node (2D) and 20-node (3D) specimens' meshes moved by a quadratic displacement that
+  bulges one side (u_x = a x y (H - y) / H^2; 3D: u_z = a z x (W - x) / W^2): the moved mesh's area (volume)
+  against the closed form W H (1 + a / 6);
 * ``cuts``: one step of 60 % compression, whose first iterate (max|dH| = 0.6) must fail and cut the step:
   the accumulated deviatoric strain against the sum over the two sub-steps.
 
@@ -149,6 +152,33 @@ def triaxial():
     return dict(rows=rows, nq=solver.q.nq, n=comm.allreduce(solver.q.n, op=MPI.SUM))
 
 
-result = {"biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial}[check]()
+def follow():
+    from dolfinx import fem
+    from coupling.conditions import Boundaries
+    from coupling.configuration import Configuration
+    from coupling.retaining_wall import RetainingWallSpecimen
+    from coupling.triaxial import TriaxialSpecimen
+    a, out = 0.1, {}
+    for name, spec in (("retaining_wall", RetainingWallSpecimen(nx=3, ny=2)),
+                       ("triaxial_h20", TriaxialSpecimen(nx=2, ny=1, nz=2, element=("S", 2)))):
+        msh = spec.mesh(comm)
+        V = fem.VectorFunctionSpace(msh, spec.element)
+        configuration = Configuration(V, Boundaries(msh, spec.boundaries()))
+        du = fem.Function(V)
+        if spec.dim == 2:
+            W, H = spec.width, spec.height
+            du.interpolate(lambda x: np.stack([a * x[0] * x[1] * (H - x[1]) / H ** 2, 0 * x[0]]))
+            size = W * H
+        else:
+            W = spec.width
+            du.interpolate(lambda x: np.stack([0 * x[0], 0 * x[0], a * x[2] * x[0] * (W - x[0]) / W ** 2]))
+            size = spec.width * spec.depth * spec.height
+        configuration.move(du)
+        out[name] = dict(degree=msh.geometry.cmap.degree, measured=configuration.area(), exact=size * (1 + a / 6),
+                         unmoved=size)
+    return out
+
+
+result = {"follow": follow, "biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial}[check]()
 if comm.rank == 0:
     print("RESULT " + json.dumps(result))

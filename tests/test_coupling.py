@@ -70,6 +70,18 @@ def test_quadratic_elements_with_matching_rules(element, nq):
     _closed_form_holds(r)
 
 
+@pytest.mark.parametrize("mpi", [0, 2])
+def test_quadratic_specimens_move_with_their_edge_nodes(mpi):
+    """Eight- and 20-node specimens (the retaining wall, the 3D triaxial test's H20) have degree-2 geometry, so
+    the updated mesh follows a quadratic displacement that bulges a side: area (volume) to 1e-12 of the closed
+    form.  (On the straight-edged geometry they had before, only the vertices moved: the bulge was lost and
+    the area stayed at its unmoved value, 1.6 % under here.)"""
+    for name, r in elastic("follow", mpi=mpi).items():
+        assert r["degree"] == 2, name
+        assert abs(r["measured"] - r["exact"]) < 1e-12 * r["exact"], (name, r)
+        assert abs(r["exact"] - r["unmoved"]) > 1e-2 * r["exact"]  # the closed form tells the two apart
+
+
 def test_rigid_rotation_keeps_the_rotated_prestress_with_zero_residual():
     """A block pre-stressed to diag(-2e5, -1e5) Pa turned by 30 degrees in 10 steps: the first Piola stress
     on the last converged mesh and the follower pressures keep it in equilibrium as a rigid body.  (The

@@ -60,6 +60,13 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
     dq, dp, du = undrained_deviations(ms, ref)
     assert dq < 0.03 and dp < 0.03 and du < 0.03, (dq, dp, du)
     assert ms["excess_pore_pressure"].max() > 2e4 and ms["excess_pore_pressure"][-1] < 0  # contracts, dilates
+    # the mesh's area is the material's volume: the fluid's compression, n dp / K_f summed over the steps (n from
+    # the RVEs' void ratio); 1e-8 measured (before the eight-node mesh had curved edges: 8e-5, its bulging lost)
+    from coupling.porous import PoreFluid, porosity
+    n = porosity(ms["void_ratio"])
+    fluid_strain = np.concatenate([[0.0], -np.cumsum(0.5 * (n[1:] + n[:-1]) * np.diff(ms["pore_pressure"]))])
+    fluid_strain /= PoreFluid.bulk_modulus
+    assert np.abs(ms["volumetric_strain"] - fluid_strain).max() < 1e-6
 
 
 @pytest.mark.slow
