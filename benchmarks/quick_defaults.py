@@ -33,13 +33,14 @@ FIRST_QUOTED = {"biaxial": (27, "f127a92"), "footing": (232, "c777aec"), "retain
 
 def result_lines(log):
     """The lines a demo prints after its run(s) ended: those after each "done in" line, without the
-    progress (indented) lines and the "done in" lines themselves."""
+    progress (indented) lines, the "done in" lines themselves and the form compiler's log (a cold JIT cache,
+    e.g. the retaining wall's second run)."""
     out, after = [], False
     for line in log.splitlines():
         if line.startswith("done in"):
             after = True
             continue
-        if after and line.strip() and not line.startswith(" "):
+        if after and line.strip() and not line.startswith((" ", "INFO:", "WARNING:")):
             out.append(line.strip())
     return out
 
