@@ -5,7 +5,7 @@ blocks (colouring by one field draws the others over it; Warp By Vector drops th
 file holds a single temporal collection; each time step is one grid with the (initial) mesh, the nodal
 ``displacement`` (3 components, z = 0 in 2D, for Warp By Vector) and every cell field, so that ParaView's
 XDMF reader gives one dataset and meshio's TimeSeriesReader reads every field.  The mesh is stored once in
-``/Mesh`` and referenced by every step; curved (nine-node) cells keep their geometry.
+``/Mesh`` and referenced by every step; curved (nine-node, 27-node) cells keep their geometry.
 
 Parallel: every rank sends its owned cells and its nodes (by their input index, rank-independent) to
 rank 0, which alone writes (h5py, no MPI-HDF5 needed; the data are one value per cell and node).  After each
@@ -17,12 +17,21 @@ import numpy as np
 
 from yade_rve.files import atomic_write_text
 
+from .specimen import H27_NODES
+
 # dolfinx's node order -> VTK/XDMF order, and the XDMF topology name, by (cell name, nodes per cell)
 CELLS = {("quadrilateral", 4): ("Quadrilateral", [0, 1, 3, 2]),
          ("quadrilateral", 9): ("Quadrilateral_9", [0, 1, 3, 2, 4, 6, 7, 5, 8]),
          ("triangle", 3): ("Triangle", [0, 1, 2]),
          ("triangle", 6): ("Triangle_6", [0, 1, 2, 5, 3, 4]),
          ("hexahedron", 8): ("Hexahedron", [0, 1, 3, 2, 4, 5, 7, 6])}
+# VTK's node positions of a 27-node hexahedron (vtkTriQuadraticHexahedron's parametric coordinates x 2, which
+# ParaView's Hexahedron_27 uses): vertices, edges, faces x = 0, x = 1, y = 0, y = 1, z = 0, z = 1, centre
+_VTK_H27 = ((0, 0, 0), (2, 0, 0), (2, 2, 0), (0, 2, 0), (0, 0, 2), (2, 0, 2), (2, 2, 2), (0, 2, 2),
+            (1, 0, 0), (2, 1, 0), (1, 2, 0), (0, 1, 0), (1, 0, 2), (2, 1, 2), (1, 2, 2), (0, 1, 2),
+            (0, 0, 1), (2, 0, 1), (2, 2, 1), (0, 2, 1),
+            (0, 1, 1), (2, 1, 1), (1, 0, 1), (1, 2, 1), (1, 1, 0), (1, 1, 2), (1, 1, 1))
+CELLS[("hexahedron", 27)] = ("Hexahedron_27", [H27_NODES.index(p) for p in _VTK_H27])
 TYPES = {1: "Scalar", 3: "Vector", 9: "Tensor"}
 
 

@@ -336,23 +336,28 @@ def test_the_same_run_repeats_exactly(tmp_path, cache):
 # -- 3D -------------------------------------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_rough_triaxial_3d_runs_and_writes_hexahedral_fields(tmp_path, cache):
+@pytest.mark.parametrize("element,cell_type", [("H8", "hexahedron"), ("H20", "hexahedron27")])
+def test_rough_triaxial_3d_runs_and_writes_hexahedral_fields(tmp_path, cache, element, cell_type):
     """demos/triaxial.py on 2 x 2 x 3 bricks of 100-sphere RVEs, 3 steps: every output a user opens, the
-    rough ends (no lateral motion of the platens) making the specimen bulge at mid-height."""
+    rough ends (no lateral motion of the platens) making the specimen bulge at mid-height.  The 20-node
+    bricks' fields are 27-node cells (their degree-2 geometry), which ParaView reads curved: the warped
+    volume, from VTK's own shape functions, is the solver's (its volumetric strain) to 1e-9."""
     out = tmp_path / "tx"
     log = demo("triaxial.py", out, "--mesh", 2, 2, 3, "--particles", 100, "--steps", 3, "--strain-per-step", 2e-3,
-               "--no-render")
+               "--element", element, "--no-render")
     assert "2 x 2 x 3 elements, 100-sphere RVEs" in log
     r = read_csv(out / "response.csv")
     assert np.allclose(r["axial_strain"], [0, -2e-3, -4e-3, -6e-3], atol=1e-12)
     assert np.all(r["sxx"] == -1e5) and np.all(r["q"][1:] > 0.5 * r["p"][1:])   # confined; sheared
-    check_one_dataset_per_step(out / "fields.xdmf", "hexahedron", 12, [0.0, 1.0, 2.0, 3.0])
-    ms, _ = fields_as_read(out / "fields.xdmf")
+    check_one_dataset_per_step(out / "fields.xdmf", cell_type, 12, [0.0, 1.0, 2.0, 3.0])
+    ms, pv = fields_as_read(out / "fields.xdmf")
     x, u = ms["points"], ms["steps"][-1][1]["displacement"]
     radial = lambda sel: np.abs((x[sel, 0] - 0.025) * u[sel, 0] + (x[sel, 1] - 0.025) * u[sel, 1]).max()  # noqa: E731
     ends = np.isclose(x[:, 2], 0) | np.isclose(x[:, 2], 0.1)
     middle = np.isclose(x[:, 2], 0.1 / 3) | np.isclose(x[:, 2], 0.2 / 3)
     assert radial(ends) < 1e-12 and radial(middle) > 1e-6
+    volume = 0.05 * 0.05 * 0.1 * (1 + r["volumetric_strain"][-1])
+    assert abs(pv["size"] - volume) < 1e-9 * volume, (pv["size"], volume)
     micro = {p.name for p in (out / "micro").glob("*_micro.json")}
     assert {"most_sheared_step3_micro.json", "least_sheared_step1_micro.json"} <= micro
     assert json.load(open(out / "micro" / "most_sheared_step3_micro.json"))["dim"] == 3
