@@ -23,7 +23,12 @@ import numpy as np
 
 
 class NonConvergence(RuntimeError):
-    """A load step failed to converge even after the allowed step cuts."""
+    """A load step failed to converge even after the allowed step cuts; ``done`` is the fraction of it that
+    was accepted before (sub-steps), 0 when the system is still at the last converged load step."""
+
+    def __init__(self, message, done=0.0):
+        super().__init__(message)
+        self.done = done
 
 
 @dataclass
@@ -178,7 +183,7 @@ class NewtonLoop:
                     raise NonConvergence(
                         f"load step {sys_.step_count + 1} did not converge: {cuts - 1} cuts down to "
                         f"{frac:.4g} of a step, last residual {end[0]:.3e} (tolerance {self.options.rtol:g}), "
-                        f"correction {end[1]:.3e} (tolerance {self.options.utol:g})")
+                        f"correction {end[1]:.3e} (tolerance {self.options.utol:g})", done=done)
                 frac /= 2
                 self.log(f"  step {sys_.step_count + 1}: no convergence in {it} iterations; cutting to {frac:.4g}")
                 continue

@@ -11,6 +11,17 @@ from .farms import BACKENDS
 from .newton import continue_after
 
 
+# the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
+# checkpoint cadence, which change how the steps are solved and saved, not the problem
+RETUNABLE = ("rtol", "utol", "floor_factor", "max_iter", "max_cuts", "checkpoint_every", "checkpoint_minutes",
+             "keep_checkpoints")
+
+
+def given_options(argv):
+    """The destinations (``rtol``, ``max_cuts``...) of the long options on the command line ``argv``."""
+    return {a[2:].split("=", 1)[0].replace("-", "_") for a in argv if a.startswith("--")}
+
+
 def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     """Options shared by the demos; defaults are each demo's quick run (``dim``: its dimension, 2 or 3;
     ``mesh``: its element counts, one per direction)."""
@@ -71,7 +82,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                          "checkpoint's cost, have passed since the last one (at most 5 %% of the run)")
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
-                    help="continue the run in DIR (default: --out) from its last complete checkpoint")
+                    help="continue the run in DIR (default: --out) from its last complete checkpoint, with its "
+                         "own options but for the tolerances and checkpoint options given with it (--rtol, "
+                         "--utol, --floor-factor, --max-iter, --max-cuts, --checkpoint-*, --keep-checkpoints)")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
     ap.add_argument("--no-render", dest="render", action="store_false",
                     help="skip the ParaView pictures of the last step (made with the micro output)")
@@ -208,9 +221,15 @@ def _check(args):
         if not checkpoint.completed(out):
             bad("--resume", f"{out} holds no complete checkpoint")
         saved = json.load(open(os.path.join(out, "config.json")))["options"]
-        for key, value in saved.items():  # the run continues with its own settings
-            if key not in ("out", "overwrite", "resume", "workers"):
-                setattr(args, key, value)
+        given, args.retuned = given_options(sys.argv[1:]), {}
+        for key, value in saved.items():  # the run continues with its own settings, but for RETUNABLE ones given
+            if key in ("out", "overwrite", "resume", "workers", "retuned"):
+                continue
+            if key in RETUNABLE and key in given:
+                if getattr(args, key) != value:
+                    args.retuned[key] = [value, getattr(args, key)]
+                continue
+            setattr(args, key, value)
         ranks = json.load(open(os.path.join(checkpoint.completed(out)[-1][1], "run.json")))["ranks"]
         if ranks != MPI.COMM_WORLD.size:
             bad("--resume", f"the checkpoint was written by {ranks} MPI rank(s), not {MPI.COMM_WORLD.size}")

@@ -24,6 +24,30 @@ from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
 
 
+def failure_advice(out, k, saved, done, off):
+    """What a user can do after load step ``k`` failed to converge (``done`` of it accepted), the last
+    checkpoint being step ``saved`` (0: none; ``off``: checkpoints were switched off)."""
+    if saved:
+        where = f"step {saved}" + (", the last converged one," if saved == k - 1 else
+                                   f" (step {k} was {done:.3g} done, so its earlier part is redone)"
+                                   if done > 0 else "")
+        return (f"\n{where} is checkpointed: continue with `--resume {out}` and looser tolerances (--rtol, "
+                f"--utol, --floor-factor, --max-iter, --max-cuts; the other options stay the run's own)")
+    if k == 1:
+        return "\nthe first step failed: nothing to resume; run again with looser tolerances"
+    return ("\nno checkpoint to resume from (--checkpoint-every 0)" if off else
+            f"\nno checkpoint to resume from (step {k} was {done:.3g} done when it failed)")
+
+
+def retuned_config(out, step, retuned):
+    """Record in config.json the options a resume after ``step`` changed: {name: [old, new]}."""
+    path = os.path.join(out, "config.json")
+    config = json.load(open(path))
+    config.setdefault("resumed", []).append(dict(after_step=step, changed=retuned))
+    config["options"].update({k: new for k, (_, new) in retuned.items()})
+    atomic_write_text(path, json.dumps(config, indent=1, default=str))
+
+
 def run(specimen, args, title):
     """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows."""
     from . import checkpoint
@@ -64,7 +88,10 @@ def run(specimen, args, title):
                          continuation=getattr(args, "continuation", "off"))
     log(f"{title}: {getattr(specimen, 'mesh_label', None) or ' x '.join(map(str, args.mesh))} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
-        + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else ""))
+        + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else "")
+        + "".join(f"; --{k.replace('_', '-')} {old} -> {new}" for k, (old, new) in getattr(args, "retuned", {}).items()))
+    if resume and comm.rank == 0 and getattr(args, "retuned", None):
+        retuned_config(out, resume[0], args.retuned)
     t_start = time.perf_counter()
     solver_class, solver_options = getattr(specimen, "solver", (MultiscaleSolver, {}))
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
@@ -102,7 +129,7 @@ def run(specimen, args, title):
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
     log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
-    checkpoint_seconds = 0.0
+    checkpoint_seconds, saved = 0.0, first  # saved: the step of the last checkpoint (0: none)
     policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
@@ -136,6 +163,7 @@ def run(specimen, args, title):
             if policy.due(k, last):
                 tc = time.perf_counter()
                 checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
+                saved = k
                 policy.done(time.perf_counter() - tc)
                 checkpoint_seconds += time.perf_counter() - tc
                 log(f"  checkpoint of step {k}: {n_gp} RVE states in {time.perf_counter() - tc:.1f} s", flush=True)
@@ -147,7 +175,13 @@ def run(specimen, args, title):
                 f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s; "
                 f"{specimen.summary(row)}; about {left:.0f} s left", flush=True)
     except (NonConvergence, FarmError) as e:
-        print(f"error: {e}", file=sys.stderr, flush=True)
+        advice = ""
+        if isinstance(e, NonConvergence):
+            if e.done == 0 and saved < k - 1 and args.checkpoint_every != 0:  # still at step k - 1: keep it
+                checkpoint.save(out, k - 1, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
+                saved = k - 1
+            advice = failure_advice(out, k, saved, e.done, args.checkpoint_every == 0)
+        print(f"error: {e}{advice}", file=sys.stderr, flush=True)
         fields.close()
         code = 3 if isinstance(e, NonConvergence) else 4
         try:

@@ -170,3 +170,36 @@ def test_resume_without_checkpoint_is_refused(tmp_path):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), "--resume"],
                        env=ENV, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "--resume" in p.stderr and "no complete checkpoint" in p.stderr
+
+
+@pytest.mark.slow
+def test_unconverged_step_is_checkpointed_and_resumes_with_looser_tolerances(tmp_path, cache):
+    """A load step that does not converge (60-disc RVEs at rtol 3e-4, no floor, one cut: step 4, near their
+    peak) ends the run with exit 3 after checkpointing the last converged step: this short run's checkpoints
+    by wall time wrote none, and the error says how to go on.  Resumed with --rtol 1e-3 --max-cuts 2, the run
+    ends as one at those tolerances from the start (steps 1 to 3 pass either tolerance with the same
+    iterates), and config.json records the change."""
+    script = str(ROOT / "demos" / "single_element.py")
+    base = ["--particles", "60", "--steps", "5", "--strain-per-step", "2e-3", "--no-reference", "--no-micro",
+            "--floor-factor", "0", "--max-iter", "4"]
+
+    def demo(*opts):
+        return subprocess.run([PY, script, *opts], env=ENV, capture_output=True, text=True, timeout=900)
+    ref, out = tmp_path / "ref", tmp_path / "o"
+    whole = demo("--out", str(ref), *base, "--rtol", "1e-3", "--max-cuts", "2")
+    assert whole.returncode == 0, whole.stdout[-2000:] + whole.stderr[-2000:]
+    failed = demo("--out", str(out), *base, "--rtol", "3e-4", "--max-cuts", "1")
+    assert failed.returncode == 3, failed.stdout[-2000:] + failed.stderr[-2000:]
+    err = failed.stderr[failed.stderr.index("error:"):]
+    assert "load step 4 did not converge" in err and "step 3, the last converged one, is checkpointed" in err
+    assert f"--resume {out}" in err
+    assert [p.name for p in sorted((out / "checkpoints").iterdir())] == ["step_00003"]
+    assert list(read_csv(out / "response.csv")["step"]) == [0, 1, 2, 3]
+    resumed = demo("--resume", str(out), "--rtol", "1e-3", "--max-cuts", "2")
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    assert "resuming after step 3" in resumed.stdout and "--rtol 0.0003 -> 0.001" in resumed.stdout
+    same(read_csv(ref / "response.csv"), read_csv(out / "response.csv"), skip=("wall_seconds", "correction"))
+    import json
+    config = json.load(open(out / "config.json"))
+    assert config["options"]["rtol"] == 1e-3 and config["options"]["max_cuts"] == 2
+    assert config["resumed"] == [{"after_step": 3, "changed": {"rtol": [3e-4, 1e-3], "max_cuts": [1, 2]}}]
