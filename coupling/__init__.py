@@ -14,6 +14,11 @@ Modules, by concern (docs/architecture.md shows one load step through them):
 """
 import os
 
+# hwloc's OpenGL plugin (loaded by Open MPI's start-up) connects to every X display :0, :1, ... it finds; an
+# X server that stops meanwhile (a render's Xvfb, here or in a run beside it) kills the process ("X connection
+# to :1 broken").  The topology does not need it.
+os.environ.setdefault("HWLOC_COMPONENTS", "-gl")
+
 if "OMPI_COMM_WORLD_SIZE" not in os.environ:
     # Not started by mpirun: a single process on one machine.  Keep Open MPI off the network,
     # or its singleton start-up forks an orted daemon and a TCP transport that listen on all
