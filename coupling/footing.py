@@ -69,7 +69,7 @@ class FootingSpecimen(Specimen):
         if "mesh" not in self._cache:
             from . import mesh_files
             if self.mesh_file:
-                msh, faces = mesh_files.read_msh(self.mesh_file, comm, 2, FACES)
+                msh, faces = mesh_files.read_msh(self.mesh_file, comm, 2, FACES, self.geometry_degree)
             else:
                 import gmsh
                 gmsh.initialize()
@@ -78,7 +78,7 @@ class FootingSpecimen(Specimen):
                     if comm.rank == 0:
                         footing_model(gmsh, self.half_width, self.length, self.depth, self.size_footing,
                                       self.size_far)
-                    msh, faces = mesh_files.model_mesh(gmsh, comm, 2, FACES)
+                    msh, faces = mesh_files.model_mesh(gmsh, comm, 2, FACES, self.geometry_degree)
                 finally:
                     gmsh.finalize()
             self._cache.update(mesh=msh, faces=faces)

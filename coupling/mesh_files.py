@@ -2,8 +2,8 @@
 
 Supported cells: 3- and 6-node triangles, 4- and 9-node quadrilaterals (2D), 8-node hexahedra (3D).  The
 physical groups of dimension tdim - 1 name the boundaries (``TaggedFacets``) that a scene's conditions use.
-A problem with the mesh (unreadable, an unsupported cell, a missing physical group, an inverted cell)
-raises :class:`MeshError` with a message naming it, before any RVE is loaded.
+A problem with the mesh (unreadable, an unsupported cell, a missing physical group, an inverted cell, cells of
+lower degree than the scene's elements) raises :class:`MeshError` with a message naming it, before any RVE is loaded.
 """
 import numpy as np
 from mpi4py import MPI
@@ -22,9 +22,11 @@ def _names(gmsh, dim):
     return {gmsh.model.getPhysicalName(d, t): t for d, t in gmsh.model.getPhysicalGroups(dim)}
 
 
-def model_mesh(gmsh, comm, gdim, required=()):
+def model_mesh(gmsh, comm, gdim, required=(), degree=1):
     """(mesh, {boundary name: TaggedFacets}) of the current gmsh model (built on rank 0), partitioned over
-    ``comm``; ``required``: the boundary names the scene needs (MeshError if one is missing)."""
+    ``comm``; ``required``: the boundary names the scene needs (MeshError if one is missing); ``degree``: the
+    geometry degree its elements need (that of the displacement element, which the updated mesh follows at
+    every node: MeshError if the cells' is lower)."""
     from dolfinx.io import gmshio
     names = None
     if comm.rank == 0:
@@ -40,13 +42,18 @@ def model_mesh(gmsh, comm, gdim, required=()):
     if cell not in SUPPORTED:
         raise MeshError(f"cells of type {cell[0]} of degree {cell[1]} are not supported "
                         f"({', '.join(f'{c} degree {d}' for c, d in sorted(SUPPORTED))})")
+    if cell[1] < degree:
+        raise MeshError(f"its cells are of degree {cell[1]} ({cell[0]}), but the scene's elements are of degree "
+                        f"{degree} (six-node triangles, nine-node quadrilaterals), and the mesh must follow their "
+                        f"displacement at every node: make it second-order (gmsh -2 -order 2 FILE.geo, or gmsh "
+                        f"FILE.msh -order 2 -save)")
     check_orientation(msh)
     return msh, {n: TaggedFacets(facet_tags.indices[facet_tags.values == t]) for n, t in names.items()}
 
 
-def read_msh(path, comm, gdim, required=()):
+def read_msh(path, comm, gdim, required=(), degree=1):
     """(mesh, {boundary name: TaggedFacets}) of the Gmsh file ``path`` (read on rank 0); MeshError if it
-    cannot be used."""
+    cannot be used (see model_mesh)."""
     import os
     err = None
     if comm.rank == 0 and not os.path.isfile(path):
@@ -66,7 +73,7 @@ def read_msh(path, comm, gdim, required=()):
         err = comm.bcast(err, root=0)
         if err:
             raise MeshError(err)
-        return model_mesh(gmsh, comm, gdim, required)
+        return model_mesh(gmsh, comm, gdim, required, degree)
     finally:
         gmsh.finalize()
 

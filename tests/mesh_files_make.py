@@ -1,7 +1,7 @@
 """Write Gmsh files for tests/test_footing.py: ``mesh_files_make.py KIND PATH``.
 
 KIND: ``footing`` (the footing half-domain with its physical groups, coarse), ``inverted`` (the same with one
-triangle's nodes reversed), ``cubic`` (the same with 10-node triangles).
+triangle's nodes reversed), ``cubic`` (the same with 10-node triangles), ``linear`` (with 3-node triangles).
 """
 import os
 import sys
@@ -18,6 +18,8 @@ gmsh.option.setNumber("General.Terminal", 0)
 footing_model(gmsh, 0.05, 0.6, 0.4, 0.05, 0.3)
 if kind == "cubic":
     gmsh.model.mesh.setOrder(3)
+if kind == "linear":
+    gmsh.model.mesh.setOrder(1)
 gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
 gmsh.write(path)
 gmsh.finalize()
