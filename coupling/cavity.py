@@ -44,7 +44,6 @@ from .conditions import Dirichlet, Pressure
 from .specimen import Q9_NODES, Specimen
 
 
-
 def ring_radii(r_in, r_out, nr, grading=None):
     """nr + 1 radii from r_in to r_out; radial element sizes in geometric progression with last/first
     size ratio ``grading`` (default: (r_out / r_in)^((nr - 1) / nr), logarithmic spacing)."""

@@ -29,8 +29,7 @@ def failure_advice(out, k, saved, done, off):
     checkpoint being step ``saved`` (0: none; ``off``: checkpoints were switched off)."""
     if saved:
         where = f"step {saved}" + (", the last converged one," if saved == k - 1 else
-                                   f" (step {k} was {done:.3g} done, so its earlier part is redone)"
-                                   if done > 0 else "")
+                                   f" (a resume redoes steps {saved + 1} to {k - 1})")
         return (f"\n{where} is checkpointed: continue with `--resume {out}` and looser tolerances (--rtol, "
                 f"--utol, --floor-factor, --max-iter, --max-cuts; the other options stay the run's own)")
     if k == 1:
