@@ -128,7 +128,8 @@ def report():
             print(f"{method}: from the tight run: mean {100 * np.mean(d):.2f} %, range {100 * min(d):.2f} to "
                   f"{100 * max(d):.2f} %")
     if tight:
-        print(f"{EARLIER}: {100 * table[0][f'to {tight}']:.2f} % from the tight run")
+        earlier = next(r for r in table if r["run"] == EARLIER)
+        print(f"{EARLIER}: {100 * earlier[f'to {tight}']:.2f} % from the tight run")
     chart(runs, table, tight)
 
 
