@@ -24,7 +24,11 @@ def given_options(argv):
 
 def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     """Options shared by the demos; defaults are each demo's quick run (``dim``: its dimension, 2 or 3;
-    ``mesh``: its element counts, one per direction)."""
+    ``mesh``: its element counts, one per direction).
+
+    Options must be spelled in full: argparse's abbreviations (``--rt`` for ``--rtol``) would pass the checks
+    that read the command line itself (``--paper``'s defaults, the options a ``--resume`` retunes)."""
+    ap.allow_abbrev = False
     ap.set_defaults(dim=dim)
     ap.add_argument("--out", default="out", help="output folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")

@@ -243,7 +243,8 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
                                        (["--mesh", "0", "2"], "--mesh"), (["--pressure", "-1"], "--pressure"),
                                        (["--steps", "0"], "--steps"), (["--tail", "0"], "--tail"),
                                        (["--continuation", "0"], "--continuation"),
-                                       (["--relax", "1e-3", "--continuation", "on"], "--continuation")])
+                                       (["--relax", "1e-3", "--continuation", "on"], "--continuation"),
+                                       (["--rt", "1e-3"], "--rt"), (["--pap"], "--pap")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
                        capture_output=True, text=True, env=ENV, timeout=120)
