@@ -35,13 +35,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import ufl
-from dolfinx import fem, mesh as dmesh
+from dolfinx import fem
 from mpi4py import MPI
 
 from yade_rve.files import read_csv, save_figure
 
 from .conditions import Dirichlet, Pressure
-from .specimen import Q9_NODES, Specimen
+from .specimen import Specimen, lagrange2_grid
 
 
 def ring_radii(r_in, r_out, nr, grading=None):
@@ -57,7 +57,7 @@ def ring_radii(r_in, r_out, nr, grading=None):
 
 
 def quarter_annulus(comm, r_in=0.015, r_out=0.15, nr=8, nt=8, grading=None):
-    """Nine-node quadrilateral mesh of the quarter annulus; cells numbered ring by ring from the cavity
+    """Nine-node quadrilateral mesh of the quarter annulus (m); cells numbered ring by ring from the cavity
     (original cell index = ring * nt + sector).  Built on rank 0 and distributed."""
     radii = ring_radii(r_in, r_out, nr, grading)
     # node rows: element boundaries and radial midpoints; angles likewise
@@ -65,17 +65,12 @@ def quarter_annulus(comm, r_in=0.015, r_out=0.15, nr=8, nt=8, grading=None):
     rows[0::2] = radii
     rows[1::2] = 0.5 * (radii[:-1] + radii[1:])
     theta = np.linspace(0.0, np.pi / 2, 2 * nt + 1)
-    domain = ufl.Mesh(ufl.VectorElement("Q", ufl.quadrilateral, 2))
-    if comm.rank == 0:
-        R, T = np.meshgrid(rows, theta, indexing="ij")
-        x = np.column_stack([(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel()])
+
+    def cartesian(polar):
+        x = np.column_stack([polar[:, 0] * np.cos(polar[:, 1]), polar[:, 0] * np.sin(polar[:, 1])])
         x[np.isclose(x, 0.0, atol=1e-15 * r_out)] = 0.0  # exact zeros on the symmetry lines
-        node = lambda i, j: i * (2 * nt + 1) + j  # noqa: E731
-        cells = np.array([[node(2 * a + di, 2 * b + dj) for di, dj in Q9_NODES]
-                          for a in range(nr) for b in range(nt)], dtype=np.int64)
-    else:
-        x, cells = np.zeros((0, 2)), np.zeros((0, 9), dtype=np.int64)
-    return dmesh.create_mesh(comm, cells, x, domain)
+        return x
+    return lagrange2_grid(comm, [rows, theta], cartesian, order="C")
 
 
 @dataclass

@@ -22,18 +22,22 @@ H27_NODES = tuple(_HEX_VERTICES + [tuple(np.mean([_HEX_VERTICES[v] for v in e], 
                                    _HEX_EDGES + _HEX_FACES] + [(1, 1, 1)])
 
 
-def lagrange2_grid(comm, coordinates):
+def lagrange2_grid(comm, coordinates, mapping=None, order="F"):
     """Degree-2 Lagrange mesh (nine-node quadrilaterals, 27-node hexahedra) of the tensor-product grid
-    whose node coordinates (m) along each axis are ``coordinates`` (one array of 2 n + 1 values per axis:
-    element boundaries and midpoints).  Built on rank 0 and distributed."""
+    whose node coordinates along each axis are ``coordinates`` (one array of 2 n + 1 values per axis:
+    element boundaries and midpoints), in m, or mapped to m by ``mapping(points) -> points`` (n x dim
+    arrays; e.g. polar to Cartesian).  Cells are numbered with the last axis fastest (original cell index),
+    nodes with the first axis fastest (``order`` "F") or the last ("C").  Built on rank 0 and distributed."""
     import ufl
     dim = len(coordinates)
     cell = {2: ufl.quadrilateral, 3: ufl.hexahedron}[dim]
     domain = ufl.Mesh(ufl.VectorElement("Q", cell, 2))
     if comm.rank == 0:
         shape = [len(c) for c in coordinates]
-        x = np.column_stack([g.ravel(order="F") for g in np.meshgrid(*coordinates, indexing="ij")])
-        node = lambda idx: int(np.ravel_multi_index(idx, shape, order="F"))  # noqa: E731
+        x = np.column_stack([g.ravel(order=order) for g in np.meshgrid(*coordinates, indexing="ij")])
+        if mapping is not None:
+            x = mapping(x)
+        node = lambda idx: int(np.ravel_multi_index(idx, shape, order=order))  # noqa: E731
         offsets = Q9_NODES if dim == 2 else H27_NODES
         cells = np.array([[node(tuple(2 * np.array(c) + o)) for o in offsets]
                           for c in np.ndindex(*[(n - 1) // 2 for n in shape])], dtype=np.int64)
