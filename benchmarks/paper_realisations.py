@@ -12,7 +12,9 @@ yardstick itself:
   RVEs' noise), for the default (continued evaluations) and for restarts (``--continuation off``, the earlier
   run's method).
 * the default with a longer tail (``--tail 0.5``, ``--tail 1.0``), to 2 %: how the continued path's bend
-  towards the corrected increment moves the peak step (2.0 %), where the runs differ most.
+  towards the corrected increment moves the peak step (2.0 %), where the runs differ most;
+* the default with ``--branch-distance 0.1`` at the three DEM rates, to 2 %: continued evaluations that
+  restart the RVEs once the increment has moved 10 % from its branch (the default: 25 %).
 
 Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv) included.
@@ -60,6 +62,10 @@ RUNS = {  # name: (method, DEM rate, options)
     # state but its lag step, the restarts' DEM work): what the continued path's bend does at the peak, to 2 %
     "default, tail 0.5": ("tail", 3e-5, ["--tail", 0.5, "--steps", 20]),
     "default, tail 1.0": ("tail", 3e-5, ["--tail", 1.0, "--steps", 20]),
+    # a continued evaluation restarting the RVEs once its increment has moved 10 % from its branch (the default:
+    # 25 %): straighter paths for more restarts, at three DEM rates, to 2 %
+    **{f"branch 0.1, rate {r:g}": ("branch", r, ["--branch-distance", 0.1, "--steps", 20])
+       for r in (2.9e-5, 3e-5, 3.1e-5)},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
 COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default"}
@@ -118,7 +124,7 @@ def report():
         table.append(row)
     write_rows("paper_realisations.csv", table)
     tight = TIGHT if TIGHT in runs else None
-    for method in ("default", "restarts"):
+    for method in ("default", "restarts", "branch"):
         rows = [r for r in table if r["method"] == method]
         d = [r[f"to {EARLIER}"] for r in rows]
         print(f"{method}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
@@ -144,7 +150,7 @@ def chart(runs, table, tight):
     ref = runs[base][2]
     ref_qp = ref["q"] / ref["p"]
     colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
-              "tail": "tab:green"}
+              "tail": "tab:green", "branch": "tab:purple"}
     for n, (method, rate, c) in runs.items():
         if n == base:
             continue

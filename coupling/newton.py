@@ -47,6 +47,9 @@ class NewtonOptions:
     # of that evaluation towards the corrected increment instead of restarting the RVEs from their converged
     # states; "off": restart (see continue_after; measured in benchmarks/acceptance.py)
     floor_factor: float = 3.0  # accept a stalled residual up to this x rtol (its noise floor); 0: never
+    # a continued evaluation restarts the RVEs instead when the increment has moved by more than this (relative to
+    # it) from the one its branch point lies on: the continued path would be mostly the first iterate's
+    branch_distance: float = 0.25
 
 
 def continue_after(continuation):

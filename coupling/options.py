@@ -13,7 +13,7 @@ from .newton import continue_after
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
-RETUNABLE = ("rtol", "utol", "floor_factor", "max_iter", "max_cuts", "checkpoint_every", "checkpoint_minutes",
+RETUNABLE = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts", "checkpoint_every", "checkpoint_minutes",
              "keep_checkpoints")
 
 
@@ -69,6 +69,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--tail", type=float, default=TAIL,
                     help="the part of an evaluation's DEM steps that a continued evaluation runs again (0 to 1; "
                          "1: the whole step again, like a restart)")
+    ap.add_argument("--branch-distance", type=float, default=0.25,
+                    help="a continued evaluation restarts the RVEs instead when the increment has moved by more "
+                         "than this (relative to it) from the one its branch point lies on")
     ap.add_argument("--floor-factor", type=float, default=3.0,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -168,6 +171,8 @@ def _check(args):
         bad("--continuation", str(e))
     if not 0 < getattr(args, "tail", TAIL) <= 1:
         bad("--tail", f"must be in (0, 1], got {args.tail}")
+    if not getattr(args, "branch_distance", 0.25) > 0:
+        bad("--branch-distance", f"must be positive, got {args.branch_distance}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
     if getattr(args, "floor_factor", 0.0) < 0:

@@ -26,9 +26,6 @@ from .newton import NewtonLoop, NewtonOptions
 from .quadrature import QuadratureMap
 
 MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
-# a continued evaluation restarts the RVEs instead when the increment has moved by more than this (relative to
-# it) from the one its branch point lies on: the continued path would be mostly the first iterate's
-BRANCH_DISTANCE = 0.25
 
 
 class MultiscaleSolver(Measures):
@@ -161,11 +158,12 @@ class MultiscaleSolver(Measures):
 
         ``continued``: the RVEs deform their last trials on to it (a correction's DEM steps) instead of
         restarting from the converged states (see yade_rve.exchange); the RVEs restart instead when the
-        increment has moved by more than BRANCH_DISTANCE from the branch's (its last evaluation not continued)."""
+        increment has moved by more than ``options.branch_distance`` from the branch's (its last evaluation not
+        continued)."""
         moved = ""
         if continued:
             distance = self.linear.norm(self.du.x.array - self._branch) / max(self.linear.norm(self.du.x.array), 1e-30)
-            if distance > BRANCH_DISTANCE:
+            if distance > self.options.branch_distance:
                 continued, moved = False, f" (restarted: {100 * distance:.0f} % from the branch)"
         dH = self.q.gradient(self.du)
         size = float(np.max(np.abs(dH), initial=0.0)) if np.all(np.isfinite(dH)) else np.inf

@@ -244,6 +244,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
                                        (["--steps", "0"], "--steps"), (["--tail", "0"], "--tail"),
                                        (["--continuation", "0"], "--continuation"),
                                        (["--relax", "1e-3", "--continuation", "on"], "--continuation"),
+                                       (["--branch-distance", "0"], "--branch-distance"),
                                        (["--rt", "1e-3"], "--rt"), (["--pap"], "--pap")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
