@@ -13,8 +13,8 @@ from .newton import continue_after
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
-RETUNABLE = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts", "checkpoint_every", "checkpoint_minutes",
-             "keep_checkpoints")
+RETUNABLE = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts", "checkpoint_every",
+             "checkpoint_minutes", "keep_checkpoints")
 
 
 def given_options(argv):
