@@ -64,8 +64,8 @@ RUNS = {  # name: (method, DEM rate, options)
     "default, tail 1.0": ("tail", 3e-5, ["--tail", 1.0, "--steps", 20]),
     # a continued evaluation restarting the RVEs once its increment has moved 10 % from its branch (the default:
     # 25 %): straighter paths for more restarts, at three DEM rates, to 2 %
-    **{f"branch 0.1, rate {r:g}": ("branch", r, ["--branch-distance", 0.1, "--steps", 20])
-       for r in (2.9e-5, 3e-5, 3.1e-5)},
+    **{f"branch 0.1, rate {label}": ("branch", r, ["--branch-distance", 0.1, "--steps", 20])
+       for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
 COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default"}
