@@ -45,6 +45,7 @@ VARIANTS = {
     "tail 0.5": ["--tail", 0.5],
     "continuation 2": ["--continuation", 2],
     "branch 0.1": ["--branch-distance", 0.1],
+    "utol 1e-2": ["--utol", 1e-2],
 }
 # rows of earlier runs whose code is gone, renamed here (their error is against the same tight run: a restart
 # run repeats bit for bit)

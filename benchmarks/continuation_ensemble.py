@@ -32,7 +32,7 @@ from runner import qp_error, read_rows, run_demo, write_figure, write_rows  # no
 
 VARIANTS = {n: ACCEPTANCE[n] for n in ("tight", "default", "restarts")}
 # candidates run only when named with --only (against the tight runs kept in the curves file)
-CANDIDATES = {**{n: ACCEPTANCE[n] for n in ("rtol 5e-3", "tail 0.1", "tail 0.5", "branch 0.1")},
+CANDIDATES = {**{n: ACCEPTANCE[n] for n in ("rtol 5e-3", "tail 0.1", "tail 0.5", "branch 0.1", "utol 1e-2")},
               "rtol 5e-3, tail 0.1": ACCEPTANCE["rtol 5e-3"] + ACCEPTANCE["tail 0.1"]}
 
 
@@ -146,7 +146,8 @@ def chart(rows, curves, seeds):
     import matplotlib.pyplot as plt
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.4))
     variants = [v for v in dict.fromkeys(r["variant"] for r in rows) if v != "tight"]
-    colours = dict(zip(variants, ["k", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]))
+    colours = dict(zip(variants, ["k", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
+                                           "tab:olive", "tab:cyan"]))
     for s in seeds:
         ref = {round(c["axial_strain"], 6): c["qp"] for c in curves if c["seed"] == s and c["variant"] == "tight"}
         for v in ("default", "restarts"):

@@ -14,7 +14,8 @@ yardstick itself:
 * the default with a longer tail (``--tail 0.5``, ``--tail 1.0``), to 2 %: how the continued path's bend
   towards the corrected increment moves the peak step (2.0 %), where the runs differ most;
 * the default with ``--branch-distance 0.1`` at the three DEM rates, to 2 %: continued evaluations that
-  restart the RVEs once the increment has moved 10 % from its branch (the default: 25 %).
+  restart the RVEs once the increment has moved 10 % from its branch (the default: 25 %);
+* the default with ``--utol 1e-2`` at the three DEM rates, to 2 %: converged further.
 
 Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv) included.
@@ -65,6 +66,9 @@ RUNS = {  # name: (method, DEM rate, options)
     # a continued evaluation restarting the RVEs once its increment has moved 10 % from its branch (the default:
     # 25 %): straighter paths for more restarts, at three DEM rates, to 2 %
     **{f"branch 0.1, rate {label}": ("branch", r, ["--branch-distance", 0.1, "--steps", 20])
+       for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
+    # the default converged further: the pending correction below 1 % of the increment (the default: 3 %)
+    **{f"utol 1e-2, rate {label}": ("utol", r, ["--utol", 1e-2, "--steps", 20])
        for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
@@ -124,7 +128,7 @@ def report():
         table.append(row)
     write_rows("paper_realisations.csv", table)
     tight = TIGHT if TIGHT in runs else None
-    for method in ("default", "restarts", "branch"):
+    for method in ("default", "restarts", "branch", "utol"):
         rows = [r for r in table if r["method"] == method]
         d = [r[f"to {EARLIER}"] for r in rows]
         print(f"{method}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
@@ -150,7 +154,8 @@ def chart(runs, table, tight):
     ref = runs[base][2]
     ref_qp = ref["q"] / ref["p"]
     colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
-              "tail": "tab:green", "branch": "tab:purple"}
+              "tail": "tab:green", "branch": "tab:purple",
+              "utol": "tab:brown"}
     for n, (method, rate, c) in runs.items():
         if n == base:
             continue
