@@ -146,8 +146,8 @@ def chart(rows, curves, seeds):
     import matplotlib.pyplot as plt
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.4))
     variants = [v for v in dict.fromkeys(r["variant"] for r in rows) if v != "tight"]
-    colours = dict(zip(variants, ["k", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
-                                           "tab:olive", "tab:cyan"]))
+    colours = dict(zip(variants, ["k", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                                  "tab:pink", "tab:olive", "tab:cyan"]))
     for s in seeds:
         ref = {round(c["axial_strain"], 6): c["qp"] for c in curves if c["seed"] == s and c["variant"] == "tight"}
         for v in ("default", "restarts"):

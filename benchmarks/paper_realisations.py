@@ -154,8 +154,7 @@ def chart(runs, table, tight):
     ref = runs[base][2]
     ref_qp = ref["q"] / ref["p"]
     colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
-              "tail": "tab:green", "branch": "tab:purple",
-              "utol": "tab:brown"}
+              "tail": "tab:green", "branch": "tab:purple", "utol": "tab:brown"}
     for n, (method, rate, c) in runs.items():
         if n == base:
             continue
