@@ -8,13 +8,18 @@ from mpi4py import MPI
 from yade_rve.exchange import TAIL, TRIALS
 
 from .farms import BACKENDS
-from .newton import continue_after
+from .newton import NewtonOptions, continue_after
 
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
-RETUNABLE = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts", "checkpoint_every",
-             "checkpoint_minutes", "keep_checkpoints")
+TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts")
+RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
+
+
+def flags(names):
+    """The command-line spelling of the option destinations ``names``: "--rtol, --floor-factor"."""
+    return ", ".join("--" + n.replace("_", "-") for n in names)
 
 
 def given_options(argv):
@@ -69,7 +74,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--tail", type=float, default=TAIL,
                     help="the part of an evaluation's DEM steps that a continued evaluation runs again (0 to 1; "
                          "1: the whole step again, like a restart)")
-    ap.add_argument("--branch-distance", type=float, default=0.25,
+    ap.add_argument("--branch-distance", type=float, default=NewtonOptions.branch_distance,
                     help="a continued evaluation restarts the RVEs instead when the increment has moved by more "
                          "than this (relative to it) from the one its branch point lies on")
     ap.add_argument("--floor-factor", type=float, default=3.0,
@@ -90,8 +95,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                     help="continue the run in DIR (default: --out) from its last complete checkpoint, with its "
-                         "own options but for the tolerances and checkpoint options given with it (--rtol, "
-                         "--utol, --floor-factor, --max-iter, --max-cuts, --checkpoint-*, --keep-checkpoints)")
+                         f"own options but for the tolerances and checkpoint options given with it "
+                         f"({flags(RETUNABLE)})")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
     ap.add_argument("--no-render", dest="render", action="store_false",
                     help="skip the ParaView pictures of the last step (made with the micro output)")
@@ -171,7 +176,7 @@ def _check(args):
         bad("--continuation", str(e))
     if not 0 < getattr(args, "tail", TAIL) <= 1:
         bad("--tail", f"must be in (0, 1], got {args.tail}")
-    if not getattr(args, "branch_distance", 0.25) > 0:
+    if not getattr(args, "branch_distance", NewtonOptions.branch_distance) > 0:
         bad("--branch-distance", f"must be positive, got {args.branch_distance}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")

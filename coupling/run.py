@@ -19,6 +19,7 @@ from yade_rve.files import atomic_write_text
 
 from .farms import FarmError, make_farm
 from .newton import NewtonOptions, NonConvergence, continue_after
+from .options import TOLERANCES, flags
 from .outputs import FieldWriter, cell_fields, micro_output, versions, write_response
 from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
@@ -30,8 +31,8 @@ def failure_advice(out, k, saved, done, off):
     if saved:
         where = f"step {saved}" + (", the last converged one," if saved == k - 1 else
                                    f" (a resume redoes steps {saved + 1} to {k - 1})")
-        return (f"\n{where} is checkpointed: continue with `--resume {out}` and looser tolerances (--rtol, "
-                f"--utol, --floor-factor, --max-iter, --max-cuts; the other options stay the run's own)")
+        return (f"\n{where} is checkpointed: continue with `--resume {out}` and looser tolerances "
+                f"({flags(TOLERANCES)}; the other options stay the run's own)")
     if k == 1:
         return "\nthe first step failed: nothing to resume; run again with looser tolerances"
     return ("\nno checkpoint to resume from (--checkpoint-every 0)" if off else
@@ -84,7 +85,7 @@ def run(specimen, args, title):
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration,
                          floor_factor=getattr(args, "floor_factor", 3.0),
-                         branch_distance=getattr(args, "branch_distance", 0.25),
+                         branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          continuation=getattr(args, "continuation", "off"))
     log(f"{title}: {getattr(specimen, 'mesh_label', None) or ' x '.join(map(str, args.mesh))} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
