@@ -56,6 +56,9 @@ RUNS = {  # name: (method, DEM rate, options)
     # step 20 did not converge in four cuts (residual 3 to 5e-3 over 15 iterations: the RVEs' noise at the
     # peak), so a stalled residual is accepted (the default floor, 3 x rtol): converged as far as the RVEs allow
     TIGHT: ("tight", 3e-5, [*without(ACCEPTANCE["tight"], "--floor-factor"), "--steps", 20]),
+    # the tight run at the nudged DEM rates: how far two converged realisations lie apart (the yardstick's noise)
+    **{f"tight, rate {label}": ("tight", r, [*without(ACCEPTANCE["tight"], "--floor-factor"), "--steps", 20])
+       for label, r in (("2.9e-5", 2.9e-5), ("3.1e-5", 3.1e-5))},
     # (to 2 % only: what is compared; the two default runs above ran all 100 steps)
     "restarts, rate 2.9e-5": ("restarts", 2.9e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),
     "restarts, rate 3.1e-5": ("restarts", 3.1e-5, [*PAPER_SCALE["restarts"], "--steps", 20]),

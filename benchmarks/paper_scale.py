@@ -4,7 +4,8 @@ Runs ``demos/biaxial.py --paper`` (8 x 16 Q1, 512 RVEs of 400 discs, 100 steps o
 outputs (pure-DEM reference, micro output, pictures, checkpoints by wall time) for each variant named on
 the command line: ``default`` (no extra option: continued evaluations, ``--continuation on``) and
 ``restarts`` (``--continuation off``: every iteration restarts the RVEs from their converged states, the
-default before this change).  Each run's
+default before this change); ``default 2 ranks`` (under ``mpirun -n 2``) and ``branch 0.1``
+(``--branch-distance 0.1``, a candidate: continued evaluations restart sooner).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
@@ -23,7 +24,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows  # noqa: E402
 
-VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": []}
+VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": [],
+            "branch 0.1": ["--branch-distance", "0.1"]}  # a candidate (benchmarks/README.md)
 RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
 # rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
 CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)"}
@@ -87,7 +89,7 @@ def chart(ref):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     names = [n for n in VARIANTS if os.path.exists(os.path.join(RESULTS, f"paper_scale_{result_stem(n)}_band.csv"))]
-    fig = plt.figure(figsize=(11, 4.2))
+    fig = plt.figure(figsize=(5.5 + 2.2 * len(names), 4.2))
     ax1, ax2 = fig.add_subplot(1, 2 + len(names), 1), fig.add_subplot(1, 2 + len(names), 2)
     curves = {"earlier run (9d881ea)": ref}
     for n in VARIANTS:
