@@ -5,16 +5,17 @@ run (benchmarks/results/paper_scale.csv, commit 9d881ea, restarted evaluations) 
 run is one realisation of a Newton loop converged to rtol 1e-2 on noisy RVEs, so this script measures the
 yardstick itself:
 
-* a tightly converged run to 2 % (restarts, rtol 3e-3, utol 1e-2; ``TIGHT``): how far the earlier run and
-  every other run lie from the curve the loop converges to;
+* a tightly converged run to 2 % (restarts, rtol 3e-3, utol 1e-2; ``TIGHT``), and the same at the DEM rates
+  2.9e-5 and 3.1e-5: how far apart converged realisations lie, and (their mean, ``CONVERGED``) how far the
+  earlier run and every other run lie from the curve the loop converges to;
 * the paper scale with the DEM rate nudged from 3e-5 to 2.9e-5 and 3.1e-5 strain per DEM step (one DEM step
   more or less per evaluation: the same method, as accurate on the single element, another path through the
   RVEs' noise), for the default (continued evaluations) and for restarts (``--continuation off``, the earlier
   run's method).
 * the default with a longer tail (``--tail 0.5``, ``--tail 1.0``), to 2 %: how the continued path's bend
   towards the corrected increment moves the peak step (2.0 %), where the runs differ most;
-* the default with ``--branch-distance 0.1`` at the three DEM rates, to 2 %: continued evaluations that
-  restart the RVEs once the increment has moved 10 % from its branch (the default: 25 %);
+* the default with ``--branch-distance 0.1`` and ``0.15`` at the three DEM rates, to 2 %: continued
+  evaluations that restart the RVEs once the increment has moved 10 % (15 %) from its branch (the default: 25 %);
 * the default with ``--utol 1e-2`` at the three DEM rates, to 2 %: converged further.
 
 Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
@@ -41,6 +42,7 @@ from paper_scale import VARIANTS as PAPER_SCALE, columns, result_stem  # noqa: E
 from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
 
 TIGHT = "tight, to 2 %"
+CONVERGED = "converged curve (mean of the tight runs)"
 
 
 def without(opts, name):
@@ -68,10 +70,17 @@ RUNS = {  # name: (method, DEM rate, options)
     "default, tail 1.0": ("tail", 3e-5, ["--tail", 1.0, "--steps", 20]),
     # a continued evaluation restarting the RVEs once its increment has moved 10 % from its branch (the default:
     # 25 %): straighter paths for more restarts, at three DEM rates, to 2 %
-    **{f"branch 0.1, rate {label}": ("branch", r, ["--branch-distance", 0.1, "--steps", 20])
-       for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
+    **{f"branch {d}, rate {label}": ("branch", r, ["--branch-distance", d, "--steps", 20])
+       for d in (0.1, 0.15) for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
     # the default converged further: the pending correction below 1 % of the increment (the default: 3 %)
     **{f"utol 1e-2, rate {label}": ("utol", r, ["--utol", 1e-2, "--steps", 20])
+       for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
+    # continued evaluations at the tight run's tolerances: do they converge to the same curve as restarts do?
+    "continued tight, rate 3e-5": ("continued tight", 3e-5, [*without(without(ACCEPTANCE["tight"], "--floor-factor"),
+                                                                      "--continuation"), "--steps", 20]),
+    # the default converged further in its residual: rtol 5e-3 (the paper's 1e-2), a stalled residual accepted
+    # up to 3 x that (the default floor)
+    **{f"rtol 5e-3, rate {label}": ("rtol", r, ["--rtol", 5e-3, "--steps", 20])
        for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
@@ -110,13 +119,24 @@ def run(name):
 
 
 def all_runs():
-    """{name: (method, DEM rate, columns)} of the earlier run, the committed runs and the kept runs."""
+    """{name: (method, DEM rate, columns)} of the earlier run, the committed runs, the kept runs and, with two
+    or more tight runs, their mean curve (CONVERGED: q and p averaged step by step, to 2 %)."""
     runs = {EARLIER: ("earlier", 3e-5, columns(read_rows("paper_scale.csv")))}
     for n, method in COMMITTED.items():
         runs[f"{n}, rate 3e-5"] = (method, 3e-5, columns(read_rows(f"paper_scale_{result_stem(n)}.csv")))
     for n, c in kept_curves(kept_rows()).items():
         runs[n] = (RUNS[n][0], RUNS[n][1], c)
+    tight = [c for method, _, c in runs.values() if method == "tight"]
+    if len(tight) > 1:
+        k = min(len(c["q"]) for c in tight)
+        runs[CONVERGED] = ("converged", 3e-5, {key: np.mean([c[key][:k] for c in tight], axis=0)
+                                               for key in tight[0]})
     return runs
+
+
+def group(name, method):
+    """The setting a run measures: its method, or for a candidate its name without the DEM rate."""
+    return name.split(", rate")[0] if method in ("branch", "utol", "rtol") else method
 
 
 def report():
@@ -130,62 +150,69 @@ def report():
                 row[f"to {b}"] = qp_error(runs[a][2], runs[b][2], LIMIT)
         table.append(row)
     write_rows("paper_realisations.csv", table)
-    tight = TIGHT if TIGHT in runs else None
-    for method in ("default", "restarts", "branch", "utol"):
-        rows = [r for r in table if r["method"] == method]
+    base = CONVERGED if CONVERGED in runs else TIGHT if TIGHT in runs else None
+    groups = dict.fromkeys(group(r["run"], r["method"]) for r in table if r["method"] not in ("earlier", "converged"))
+    for g in groups:
+        rows = [r for r in table if group(r["run"], r["method"]) == g]
         d = [r[f"to {EARLIER}"] for r in rows]
-        print(f"{method}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
+        print(f"{g}: q/p RMS to 2 % from the earlier run over {len(d)} runs: mean {100 * np.mean(d):.2f} %, "
               f"range {100 * min(d):.2f} to {100 * max(d):.2f} %, {sum(x > FLOOR for x in d)} above 0.5 %")
-        if tight:
-            d = [r[f"to {tight}"] for r in rows]
-            print(f"{method}: from the tight run: mean {100 * np.mean(d):.2f} %, range {100 * min(d):.2f} to "
+        if base:
+            d = [r[f"to {base}"] for r in rows]
+            print(f"{g}: from the {base}: mean {100 * np.mean(d):.2f} %, range {100 * min(d):.2f} to "
                   f"{100 * max(d):.2f} %")
-    if tight:
+    if base:
         earlier = next(r for r in table if r["run"] == EARLIER)
-        print(f"{EARLIER}: {100 * earlier[f'to {tight}']:.2f} % from the tight run")
-    chart(runs, table, tight)
+        print(f"{EARLIER}: {100 * earlier[f'to {base}']:.2f} % from the {base}")
+    chart(runs, table, base)
 
 
-def chart(runs, table, tight):
-    """q/p of every run against the tight run (or the earlier run if there is none) over strain, and each
-    run's RMS to 2 % from the earlier run and from the tight run."""
+def chart(runs, table, base):
+    """q/p of every run against ``base`` (the converged curve, or the tight run; the earlier run if None) over
+    strain, and each run's RMS to 2 % from the earlier run and from ``base``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
-    base = tight or EARLIER
-    ref = runs[base][2]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(14, 5.2), gridspec_kw=dict(width_ratios=(1, 1.4)))
+    name = base or EARLIER
+    ref = runs[name][2]
     ref_qp = ref["q"] / ref["p"]
     colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
-              "tail": "tab:green", "branch": "tab:purple", "utol": "tab:brown"}
+              "tail": "tab:green", "branch 0.1": "tab:purple", "branch 0.15": "tab:pink", "utol 1e-2": "tab:brown",
+              "rtol 5e-3": "tab:olive",
+              "converged": "k", "continued tight": "tab:cyan"}
+
+    def colour_of(n, method):
+        return colour.get(group(n, method), "tab:gray")
     for n, (method, rate, c) in runs.items():
-        if n == base:
+        if n == name:
             continue
         k = min(len(c["q"]), len(ref_qp))
         e = -ref["axial_strain"][1:k]
         style = ("-." if "ranks" in n else "--" if "tail 1" in n else "-" if rate == 3e-5
                  else ("--" if rate < 3e-5 else ":"))
-        ax1.plot(100 * e, 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1), style, color=colour[method],
-                 label=n, lw=1.4 if method == "earlier" else 1.0)
+        ax1.plot(100 * e, 100 * (c["q"][1:k] / c["p"][1:k] / ref_qp[1:k] - 1), style, color=colour_of(n, method),
+                 label=n, lw=1.6 if method in ("earlier", "tight") else 0.9)
     ax1.axhline(0, color="k", lw=0.6)
     ax1.set_xlabel("axial strain (%)")
-    ax1.set_ylabel(f"q/p against the {'tight' if tight else 'earlier'} run (%)")
-    ax1.legend(fontsize=7)
-    rows = [r for r in table if r["run"] != tight]
+    ax1.set_ylabel(f"q/p against the {name} (%)")
+    ax1.legend(fontsize=5.5, ncol=2)
+    rows = [r for r in table if r["run"] != name]
     x, w = np.arange(len(rows)), 0.4
     ax2.bar(x - w / 2, [100 * r.get(f"to {EARLIER}", np.nan) for r in rows], w,
-            color=[colour[r["method"]] for r in rows], label="from the earlier run")
-    if tight:
-        ax2.bar(x + w / 2, [100 * r[f"to {tight}"] for r in rows], w, color=[colour[r["method"]] for r in rows],
-                hatch="//", alpha=0.5, label="from the tight run")
+            color=[colour_of(r["run"], r["method"]) for r in rows], label="from the earlier run")
+    if base:
+        ax2.bar(x + w / 2, [100 * r[f"to {base}"] for r in rows], w,
+                color=[colour_of(r["run"], r["method"]) for r in rows], hatch="//", alpha=0.5,
+                label=f"from the {base}")
     ax2.axhline(100 * FLOOR, color="r", lw=0.8, label="floor 2: 0.5 % from the earlier run")
     ax2.set_xticks(x)
-    ax2.set_xticklabels([r["run"] for r in rows], rotation=30, ha="right", fontsize=7)
+    ax2.set_xticklabels([r["run"] for r in rows], rotation=40, ha="right", fontsize=6.5)
     ax2.set_ylabel("q/p RMS to 2 % (%)")
     ax2.set_ylim(0, 1.4 * max(100 * FLOOR, ax2.get_ylim()[1]))
     ax2.legend(fontsize=7)
-    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs) to 2 %: realisations of the methods, and a tightly "
-                 "converged run", fontsize=9)
+    fig.suptitle("paper-scale biaxial (512 RVEs of 400 discs) to 2 %: realisations of the methods, and tightly "
+                 "converged runs", fontsize=9)
     write_figure(fig, "paper_realisations.png")
 
 
