@@ -39,6 +39,14 @@ class Policy:
         wait = max(self.interval, 20.0 * self.cost)
         return bool(self.comm.bcast(self.clock() - self.since >= wait, root=0))
 
+    def affordable(self):
+        """Whether a checkpoint outside the schedule (the last converged step, before a step is cut) may be
+        written now: with a forced step interval always, never with ``every`` = 0, and by default when 20 x
+        the last checkpoint's cost has passed since it (checkpoints stay within 5 % of the run)."""
+        if self.every is not None:
+            return bool(self.every)
+        return bool(self.comm.bcast(self.clock() - self.since >= 20.0 * self.cost, root=0))
+
     def done(self, seconds):
         self.cost = self.comm.bcast(seconds, root=0)
         self.since = self.clock()

@@ -14,7 +14,10 @@ any later problem: 3D, u-p) through one load step.  The system provides:
 * ``evaluate(continued=False) -> str | None``: the material at the new increment (a note for the progress
   line), or None when the iterate diverged (``diverged`` then says why): the iteration failed, not the
   material; ``continued``: the RVEs go on from their last trials instead of the converged states;
-* ``converged(fraction)``, ``accept()``, ``revert()``; ``step_count``, the load steps done.
+* ``converged(fraction)``, ``accept()``, ``revert()``; ``step_count``, the load steps done;
+* optionally ``before_cut()``: called once when a load step is about to be cut for the first time, the system
+  back at the last converged load step (the run checkpoints it there, so that a failure after an accepted
+  sub-step can still be resumed).
 """
 import time
 from dataclasses import dataclass
@@ -181,6 +184,8 @@ class NewtonLoop:
             iters += it
             if not ok:
                 sys_.revert()
+                if cuts == 0 and done == 0 and self.options.max_cuts > 0 and hasattr(sys_, "before_cut"):
+                    sys_.before_cut()
                 cuts += 1
                 if cuts > self.options.max_cuts:
                     raise NonConvergence(

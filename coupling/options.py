@@ -87,11 +87,12 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--no-predictor", dest="predictor", action="store_false",
                     help="start each step from zero instead of the previous step's increment")
     ap.add_argument("--checkpoint-every", type=int, default=None,
-                    help="checkpoint every K steps and at the last (0: none); default: by wall time, see "
-                         "--checkpoint-minutes")
+                    help="checkpoint every K steps and at the last (0: none), and the last converged step "
+                         "before a step is first cut; default: by wall time, see --checkpoint-minutes")
     ap.add_argument("--checkpoint-minutes", type=float, default=10.0,
                     help="default policy: a checkpoint once this many minutes, and at least 20 x the last "
-                         "checkpoint's cost, have passed since the last one (at most 5 %% of the run)")
+                         "checkpoint's cost, have passed since the last one (at most 5 %% of the run); before "
+                         "a step is first cut, the last converged step if 20 x that cost has passed")
     ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                     help="continue the run in DIR (default: --out) from its last complete checkpoint, with its "

@@ -134,6 +134,20 @@ def run(specimen, args, title):
     policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
+
+    def checkpoint_before_cut():
+        """Load step k is about to be cut, the solver back at step k - 1: checkpoint that step (none of it
+        yet, and the policy affords one), so that a failure after an accepted sub-step can still resume from it."""
+        nonlocal saved, checkpoint_seconds
+        if saved < k - 1 and policy.affordable():
+            tc = time.perf_counter()
+            checkpoint.save(out, k - 1, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
+            saved = k - 1
+            policy.done(time.perf_counter() - tc)
+            checkpoint_seconds += time.perf_counter() - tc
+            log(f"  checkpoint of step {k - 1} before cutting step {k}: {n_gp} RVE states in "
+                f"{time.perf_counter() - tc:.1f} s", flush=True)
+    solver.before_cut = checkpoint_before_cut
     try:
         k = first
         start = specimen.progress(first, args.steps)

@@ -465,3 +465,28 @@ def test_a_users_own_scene_without_summary_runs(tmp_path, small_rve):
     r = read_csv(tmp_path / "o" / "response.csv")
     prepared = json.load(open(str(small_rve)[: -len(".xml.bz2")] + ".json"))
     assert abs(r["void_ratio"][0] - prepared["void_ratio"]) < 1e-9 and r["q"][1] > r["q"][0]
+
+
+def test_checkpoint_policy_keeps_unscheduled_checkpoints_within_its_budget():
+    """Policy.affordable (the checkpoint before a step is cut): by default only once 20 x the last
+    checkpoint's cost has passed since it (within 5 % of the run), always with a forced step interval, never
+    with --checkpoint-every 0; a scheduled checkpoint by wall time waits for the minutes as well."""
+    from mpi4py import MPI
+    from coupling.checkpoint import Policy
+    now = [0.0]
+    policy = Policy(None, 10.0, 4, 2, MPI.COMM_SELF)  # first estimate: 4 states x 0.35 s / 2 writers = 0.7 s
+    policy.clock = lambda: now[0]
+    policy.since = 0.0
+    now[0] = 13.9
+    assert not policy.affordable()
+    now[0] = 14.1
+    assert policy.affordable() and not policy.due(5, False)  # (the schedule waits for its 10 minutes)
+    policy.done(2.0)  # a checkpoint of 2 s at 14.1 s
+    now[0] = 14.1 + 39.9
+    assert not policy.affordable()
+    now[0] = 14.1 + 40.1
+    assert policy.affordable()
+    for every, expected in ((4, True), (0, False)):
+        p = Policy(every, 10.0, 4, 2, MPI.COMM_SELF)
+        p.clock = lambda: 0.0
+        assert p.affordable() is expected

@@ -203,3 +203,31 @@ def test_unconverged_step_is_checkpointed_and_resumes_with_looser_tolerances(tmp
     config = json.load(open(out / "config.json"))
     assert config["options"]["rtol"] == 1e-3 and config["options"]["max_cuts"] == 2
     assert config["resumed"] == [{"after_step": 3, "changed": {"rtol": [3e-4, 1e-3], "max_cuts": [1, 2]}}]
+
+
+@pytest.mark.slow
+def test_failure_after_an_accepted_sub_step_resumes_from_the_step_before(tmp_path, cache):
+    """A load step that fails after some of its sub-steps were accepted (60-disc RVEs at rtol 3e-4, no floor:
+    step 5 fails 0.375 done, after three cuts) can still be resumed: the last converged step was checkpointed
+    before the step was first cut (with a step interval that the run never reaches).  Resumed with --rtol 1e-3,
+    it ends as the same run does when resumed from a scheduled checkpoint of that step (--checkpoint-every 4)."""
+    script = str(ROOT / "demos" / "single_element.py")
+    base = ["--particles", "60", "--steps", "6", "--strain-per-step", "2e-3", "--no-reference", "--no-micro",
+            "--floor-factor", "0", "--max-iter", "4", "--rtol", "3e-4", "--max-cuts", "3"]
+
+    def demo(*opts):
+        return subprocess.run([PY, script, *opts], env=ENV, capture_output=True, text=True, timeout=900)
+    runs = {"before cut": (tmp_path / "o", "10"), "scheduled": (tmp_path / "ref", "4")}
+    for name, (out, every) in runs.items():
+        failed = demo("--out", str(out), *base, "--checkpoint-every", every)
+        assert failed.returncode == 3, failed.stdout[-2000:] + failed.stderr[-2000:]
+        err = failed.stderr[failed.stderr.index("error:"):]
+        assert "load step 5 did not converge" in err and "step 4, the last converged one, is checkpointed" in err
+        assert ("checkpoint of step 4 before cutting step 5" in failed.stdout) == (name == "before cut")
+        assert list(read_csv(out / "response.csv")["step"]) == [0, 1, 2, 3, 4]
+        resumed = demo("--resume", str(out), "--rtol", "1e-3")
+        assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+        assert "resuming after step 4" in resumed.stdout
+    a, b = (read_csv(out / "response.csv") for out, _ in runs.values())
+    assert list(a["step"]) == list(b["step"]) == [0, 1, 2, 3, 4, 5, 6]
+    same(a, b, skip=("wall_seconds",))
