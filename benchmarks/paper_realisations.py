@@ -84,7 +84,8 @@ RUNS = {  # name: (method, DEM rate, options)
        for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
-COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default"}
+COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default",
+             "default previous": "default"}  # (the default's run before the latest: another realisation)
 EARLIER = "earlier run (9d881ea)"
 CURVES = "paper_realisations_curves.csv"
 LIMIT = 0.02  # floor 2 compares to 2 % axial strain

@@ -28,7 +28,10 @@ VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ran
             "branch 0.1": ["--branch-distance", "0.1"]}  # a candidate (benchmarks/README.md)
 RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
 # rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
-CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)"}
+CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)",
+           # the default's run before the latest (its curve and band kept as paper_scale_default_previous*.csv)
+           "default, previous run": "the same command measured at f127a92 (2026-12-16), on the machine then 1.20 "
+                                    "times faster per evaluation"}
 
 
 def result_stem(variant):
