@@ -135,18 +135,21 @@ def run(specimen, args, title):
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
 
+    def save_checkpoint(step, why=""):
+        """Checkpoint converged step ``step`` (the solver's state now), timed and logged."""
+        nonlocal saved, checkpoint_seconds
+        tc = time.perf_counter()
+        checkpoint.save(out, step, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
+        saved, seconds = step, time.perf_counter() - tc
+        policy.done(seconds)
+        checkpoint_seconds += seconds
+        log(f"  checkpoint of step {step}{why}: {n_gp} RVE states in {seconds:.1f} s", flush=True)
+
     def checkpoint_before_cut():
         """Load step k is about to be cut, the solver back at step k - 1: checkpoint that step (none of it
         yet, and the policy affords one), so that a failure after an accepted sub-step can still resume from it."""
-        nonlocal saved, checkpoint_seconds
         if saved < k - 1 and policy.affordable():
-            tc = time.perf_counter()
-            checkpoint.save(out, k - 1, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
-            saved = k - 1
-            policy.done(time.perf_counter() - tc)
-            checkpoint_seconds += time.perf_counter() - tc
-            log(f"  checkpoint of step {k - 1} before cutting step {k}: {n_gp} RVE states in "
-                f"{time.perf_counter() - tc:.1f} s", flush=True)
+            save_checkpoint(k - 1, f" before cutting step {k}")
     solver.before_cut = checkpoint_before_cut
     try:
         k = first
@@ -176,12 +179,7 @@ def run(specimen, args, title):
                 solver.farm.save_states(micro_states(out, 1), suffix=".bin")
                 checkpoint_seconds += time.perf_counter() - tc
             if policy.due(k, last):
-                tc = time.perf_counter()
-                checkpoint.save(out, k, solver, acc_dev, history, rows, args.keep_checkpoints)
-                saved = k
-                policy.done(time.perf_counter() - tc)
-                checkpoint_seconds += time.perf_counter() - tc
-                log(f"  checkpoint of step {k}: {n_gp} RVE states in {time.perf_counter() - tc:.1f} s", flush=True)
+                save_checkpoint(k)
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
