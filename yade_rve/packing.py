@@ -57,6 +57,14 @@ def particle_material(p, friction):
                        normalCohesion=p["normal_cohesion"], shearCohesion=p["shear_cohesion"], **common)
 
 
+# The controller's done hook ends the run after the step it fires in, as O.run's own step count does: the
+# worker thread stops once the step is complete.  O.pause() from the hook would stop the loop at once, so
+# O.run(..., True) could return while the worker still finished that step, racing the next engine change or
+# run: a possible cause of the one CI run in which two same-seed packings differed from the 8th digit on
+# (not reproduced: 60 same-seed packings under five-fold CPU load were identical, before and after).
+STOP_AFTER_THIS_STEP = "O.stopAtIter = O.iter + 1"
+
+
 def _cell_size(n, r_mean, fuzz, fraction=0.5, dim=2):
     """Side (m) of a square (2D) or cubic (3D) cell holding n discs or spheres at the given area or volume
     fraction (radii uniform between r_mean (1 -+ fuzz))."""
@@ -97,7 +105,7 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, dim=2, mat
     mask = (1, 1, 0) if dim == 2 else (1, 1, 1)
     ctrl = PeriTriaxController(dynCell=True, goal=Vector3(*[-pressure * m for m in mask]), stressMask=3 if dim == 2 else 7,
                                relStressTol=1e-3, maxUnbalanced=1e-3, maxStrainRate=Vector3(*[0.5 * m for m in mask]),
-                               doneHook="O.pause()", label="compactor")
+                               doneHook=STOP_AFTER_THIS_STEP, label="compactor")
     O.tags["femxdem_dim"] = str(dim)
     return _compact(ctrl, p, size, dim=dim, max_steps=max_steps)
 
