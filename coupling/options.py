@@ -77,7 +77,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--branch-distance", type=float, default=NewtonOptions.branch_distance,
                     help="a continued evaluation restarts the RVEs instead when the increment has moved by more "
                          "than this (relative to it) from the one its branch point lies on")
-    ap.add_argument("--floor-factor", type=float, default=3.0,
+    ap.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")

@@ -84,7 +84,7 @@ def run(specimen, args, title):
 
     opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
                          max_cuts=args.max_cuts, acceleration=args.acceleration,
-                         floor_factor=getattr(args, "floor_factor", 3.0),
+                         floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          continuation=getattr(args, "continuation", "off"))
     log(f"{title}: {getattr(specimen, 'mesh_label', None) or ' x '.join(map(str, args.mesh))} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
