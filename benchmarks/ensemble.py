@@ -77,7 +77,8 @@ def plot(rows, path):
     x = 100 * np.array([r["axial_strain"] for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for a, q, scale, label in ((ax[0], "qp", 1, "q/p"), (ax[1], "ev", 100, "volumetric strain (%)")):
-        for who, style, colour, name in (("dem", "k-", "0.6", "pure DEM"), ("multiscale", "o-", "C1", "single element")):
+        for who, style, colour, name in (("dem", "k-", "0.6", "pure DEM"),
+                                         ("multiscale", "o-", "C1", "single element")):
             m = scale * np.array([r[f"{q}_{who}_mean"] for r in rows])
             se = scale * np.array([r[f"{q}_{who}_se"] for r in rows])
             a.plot(x, m, style, color=colour if who == "multiscale" else "k", ms=3, label=f"{name}: mean")

@@ -94,7 +94,8 @@ def main():
     with tempfile.TemporaryDirectory() as work:
         for b in args.backends:
             steps = args.batch_steps if b == "batch" else args.steps
-            backend = ["--backend", "persistent", "--trials", "restore"] if b == "persistent-restore" else ["--backend", b]
+            backend = (["--backend", "persistent", "--trials", "restore"] if b == "persistent-restore"
+                       else ["--backend", b])
             rows.append(run_case(f"P32-{b}", ["--mesh", "2", "4", "--particles", "400", "--steps", str(steps),
                                               "--strain-per-step", "1e-3", *backend, "--workers", "2"], work))
         if args.paper_steps:

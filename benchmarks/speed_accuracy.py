@@ -171,8 +171,8 @@ def report(rows):
     import matplotlib.pyplot as plt
     import matplotlib.ticker
     studies = list(dict.fromkeys(r["study"] for r in rows))
-    panels = [(study, False) for study in studies] + [(s, True) for s in studies
-                                                       if any(r["knob"] == "particles" for r in rows if r["study"] == s)]
+    by_particles = [s for s in studies if any(r["knob"] == "particles" for r in rows if r["study"] == s)]
+    panels = [(study, False) for study in studies] + [(s, True) for s in by_particles]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.2), squeeze=False)
     titles = {"single_element": f"single element to {100 * STRAIN:g} %: error vs pure DEM at rate 3e-6",
               "biaxial": f"2 x 4 biaxial, 100 discs, to {100 * BIAXIAL_STRAIN:g} %: error vs its finest run"}

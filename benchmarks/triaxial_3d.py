@@ -69,7 +69,8 @@ def main():
               f"{r['core_seconds_per_rve_step']:.3f} core-s per RVE load step ({100 * r['fraction_of_original']:.1f} % "
               f"of the original's {ORIGINAL_CORE_SECONDS:.1f}); wall / stepping bound {r['wall_over_bound']:.2f}; "
               f"DEM work {r['dem_work_mean']:.2f} evaluations per step; {r['rss_mb_per_rve']:.1f} MB per RVE; "
-              f"--paper projected: {r['paper_hours_on_2_cores']:.0f} h on 2 cores, {r['paper_hours_on_80_cores']:.1f} h "
+              f"--paper projected: {r['paper_hours_on_2_cores']:.0f} h on 2 cores, "
+              f"{r['paper_hours_on_80_cores']:.1f} h "
               f"on 80, {r['paper_memory_gb']:.0f} GB of worker memory")
     write_rows("triaxial_3d.csv", rows)
 

@@ -73,7 +73,8 @@ def run_original(src):
 def project_rve(src, work):
     """The original's packing (0.yade.gz) as a project RVE: .xml.bz2 and its summary .json."""
     rve = os.path.join(work, "original_rve.xml.bz2")
-    code = ("import sys, json; sys.path.insert(0, %r)\nfrom yade_rve.yade_env import O\nfrom yade_rve import homogenise\n"
+    code = ("import sys, json; sys.path.insert(0, %r)\n"
+            "from yade_rve.yade_env import O\nfrom yade_rve import homogenise\n"
             "O.load(%r); O.save(%r)\njson.dump(homogenise.summary(), open(%r, 'w'))\n"
             % (ROOT, os.path.join(src, "0.yade.gz"), rve, rve[:-8] + ".json"))
     subprocess.run([PY, "-c", code], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -19,7 +19,8 @@ field e_r in the displacement space, which satisfies both symmetry conditions:
 the solver's own discrete residual R(v) (internal forces minus the outer
 pressure's) is the work of the cavity wall's reactions, p_c int_inner -n . v ds
 on the current configuration, so p_c needs no nodal reactions (valid for
-serendipity dofs) and is consistent with the equilibrium that was solved.  Differential pressure p_c - p0 (Pa); tension positive for
+serendipity dofs) and is consistent with the equilibrium that was solved.  Differential pressure
+p_c - p0 (Pa); tension positive for
 stresses, pressures positive in compression.
 
 Localisation criterion: over the Gauss points at the same radius (same element

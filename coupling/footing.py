@@ -116,7 +116,8 @@ class FootingSpecimen(Specimen):
                     horizontal_force=solver.boundary_force("footing", 0))
 
     def summary(self, row):
-        return (f"settlement {1000 * row['settlement']:.2f} mm, bearing pressure {row['bearing_pressure'] / 1e3:.1f} kPa "
+        return (f"settlement {1000 * row['settlement']:.2f} mm, "
+                f"bearing pressure {row['bearing_pressure'] / 1e3:.1f} kPa "
                 f"({row['bearing_ratio']:.2f} x the surcharge)")
 
 
@@ -140,11 +141,13 @@ def footing_report(args, spec):
     ms = read_csv(os.path.join(out, "response.csv"))
     phi_peak, phi_cv = rve_friction_angles(args)
     result = dict(phi_peak_deg=math.degrees(phi_peak), phi_last_deg=math.degrees(phi_cv),
-                  prandtl_peak=prandtl_bearing(phi_peak, spec.surcharge), prandtl_last=prandtl_bearing(phi_cv, spec.surcharge),
+                  prandtl_peak=prandtl_bearing(phi_peak, spec.surcharge),
+                  prandtl_last=prandtl_bearing(phi_cv, spec.surcharge),
                   bearing_max=float(np.max(ms["bearing_pressure"])),
                   settlement_at_max=float(ms["settlement"][int(np.argmax(ms["bearing_pressure"]))]))
     atomic_write_text(os.path.join(out, "bearing.json"), json.dumps(result, indent=1))
-    print(f"footing: largest bearing pressure {result['bearing_max'] / 1e3:.1f} kPa at {1000 * result['settlement_at_max']:.1f} mm; "
+    print(f"footing: largest bearing pressure {result['bearing_max'] / 1e3:.1f} kPa "
+          f"at {1000 * result['settlement_at_max']:.1f} mm; "
           f"Prandtl (weightless, q N_q) with the RVE's friction angle {result['phi_peak_deg']:.1f} deg (peak): "
           f"{result['prandtl_peak'] / 1e3:.0f} kPa, with {result['phi_last_deg']:.1f} deg (last): "
           f"{result['prandtl_last'] / 1e3:.0f} kPa")
@@ -154,8 +157,8 @@ def footing_report(args, spec):
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ax.plot(1000 * ms["settlement"], ms["bearing_pressure"] / 1e3, "o-", ms=3, label="multiscale FEM x DEM")
     for key, style in (("prandtl_peak", "--"), ("prandtl_last", ":")):
-        ax.axhline(result[key] / 1e3, ls=style, color="k", lw=1,
-                   label=f"Prandtl q N_q, phi = {result['phi_peak_deg' if key == 'prandtl_peak' else 'phi_last_deg']:.1f} deg")
+        phi = result["phi_peak_deg" if key == "prandtl_peak" else "phi_last_deg"]
+        ax.axhline(result[key] / 1e3, ls=style, color="k", lw=1, label=f"Prandtl q N_q, phi = {phi:.1f} deg")
     ax.set_xlabel("settlement (mm)")
     ax.set_ylabel("bearing pressure (kPa)")
     ax.grid(alpha=0.3)

@@ -64,7 +64,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
                          "RVEs (default), or restoring scene-string copies (slower, for comparison)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
-    ap.add_argument("--utol", type=float, default=3e-2, help="tolerance of the last displacement correction, relative to the load step's increment")
+    ap.add_argument("--utol", type=float, default=3e-2,
+                    help="tolerance of the last displacement correction, relative to the load step's increment")
     ap.add_argument("--continuation", default=None,
                     help="Newton iterations after a step's first RVE evaluation: run the last quarter of that "
                          "evaluation's DEM path again towards the corrected increment (on, the default: a third "

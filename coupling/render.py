@@ -73,7 +73,8 @@ def display(xvfb, timeout=30):
 
 def last_step_micro_names(out):
     """The micro output names of the last step written (e.g. most_sheared_step40)."""
-    names = sorted({os.path.basename(p).split("-intrs-")[0] for p in glob.glob(os.path.join(out, "micro", "*-intrs-*.vtk"))})
+    files = glob.glob(os.path.join(out, "micro", "*-intrs-*.vtk"))
+    names = sorted({os.path.basename(p).split("-intrs-")[0] for p in files})
     steps = {n: int(n.rsplit("_step", 1)[1]) for n in names if "_step" in n}
     last = max(steps.values(), default=None)
     return [n for n in names if steps.get(n) == last]

@@ -127,7 +127,8 @@ def wall_report(out, runs, spec, phi_peak, phi_last):
     for mode, ms in runs.items():
         ax.plot(100 * ms["displacement_ratio"], ms["earth_pressure_coefficient"], "o-", ms=3,
                 label=f"multiscale, {mode}")
-    for key, style, phi in (("rankine_peak", "--", result["phi_peak_deg"]), ("rankine_last", ":", result["phi_last_deg"])):
+    for key, style, phi in (("rankine_peak", "--", result["phi_peak_deg"]),
+                            ("rankine_last", ":", result["phi_last_deg"])):
         for which in ("Ka", "Kp"):
             if (which == "Ka" and "active" in runs) or (which == "Kp" and "passive" in runs):
                 ax.axhline(result[key][which], ls=style, color="k", lw=1,

@@ -87,10 +87,12 @@ def run(specimen, args, title):
                          floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          continuation=getattr(args, "continuation", "off"))
-    log(f"{title}: {getattr(specimen, 'mesh_label', None) or ' x '.join(map(str, args.mesh))} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
+    mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
+    log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
         f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else "")
-        + "".join(f"; --{k.replace('_', '-')} {old} -> {new}" for k, (old, new) in getattr(args, "retuned", {}).items()))
+        + "".join(f"; --{k.replace('_', '-')} {old} -> {new}"
+                  for k, (old, new) in getattr(args, "retuned", {}).items()))
     if resume and comm.rank == 0 and getattr(args, "retuned", None):
         retuned_config(out, resume[0], args.retuned)
     t_start = time.perf_counter()
@@ -124,8 +126,8 @@ def run(specimen, args, title):
         solver.set_micro(micro0)
         mean0 = {k: comm.allreduce(float(micro0[k].sum()), op=MPI.SUM) / n_gp for k in ("void_ratio", "coordination",
                                                                                         "rotation")}
-        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"), correction=0.0,
-                     cuts=0, wall_seconds=0.0, **mean0)]
+        rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
+                     correction=0.0, cuts=0, wall_seconds=0.0, **mean0)]
         specimen.accepted(solver, rows[0], acc_dev)
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
@@ -208,7 +210,8 @@ def run(specimen, args, title):
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
                   checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=k - first,
                   **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
-    summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")  # over ranks; the rest: slowest rank
+    # summed over the ranks; the rest: the slowest rank's
+    summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
     work = np.array([r.get("dem_work", np.nan) for r in rows[1:]], dtype=float)
     timing.update(dem_work_mean=float(timing["dem_steps"] / timing["dem_steps_needed"])

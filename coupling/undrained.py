@@ -104,7 +104,8 @@ def plot(ms, ref, path, title):
     if ref is not None:
         a.plot(ref["p"] / 1e3, ref["q"] / 1e3, "k-", lw=1, label="pure DEM, same RVE")
         if "excess_pore_pressure" in ref:
-            b.plot(-100 * ref["axial_strain"], ref["excess_pore_pressure"] / 1e3, "k-", lw=1, label="pure DEM, same RVE")
+            b.plot(-100 * ref["axial_strain"], ref["excess_pore_pressure"] / 1e3, "k-", lw=1,
+                   label="pure DEM, same RVE")
     a.set_xlabel("p' (kPa)")
     a.set_ylabel("q (kPa)")
     b.set_xlabel("axial strain (%)")

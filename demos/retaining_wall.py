@@ -36,7 +36,8 @@ def main(argv=None):
     ap.set_defaults(pressure=2e4, dem_strain_rate=3e-5)
     argv = sys.argv[1:] if argv is None else argv
     if "--paper" in argv:
-        ap.set_defaults(mesh=[40, 20], steps=100, particles=400, rtol=3e-2)  # rtol: the 400-disc RVEs stall near 3e-2 at 20 kPa
+        # rtol: the 400-disc RVEs stall near 3e-2 at 20 kPa
+        ap.set_defaults(mesh=[40, 20], steps=100, particles=400, rtol=3e-2)
     args = ap.parse_args(argv)
     if args.mode == "both" and args.resume:
         options.bad_option("--resume", "resumes one run: --mode active --resume OUT/active (or passive)")

@@ -18,7 +18,8 @@ import argparse  # noqa: E402
 from coupling import options  # noqa: E402
 from coupling.triaxial import run_triaxial_with_reference  # noqa: E402
 
-QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)  # 500 spheres: 5 % seed-to-seed q/p scatter (README)
+# 500 spheres: 5 % seed-to-seed q/p scatter (README)
+QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)
 PAPER = dict(mesh=[8, 8, 16], particles=1000, steps=100, strain=1e-3, element="H20")
 
 

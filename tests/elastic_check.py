@@ -59,7 +59,8 @@ def gathered(a):
 
 def biaxial():
     spec = BiaxialSpecimen(nx=4, ny=6, pressure=2e4, strain_per_step=1e-3)
-    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, E, NU, (-2e4, -2e4, 0.0)),
+    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(),
+                              lambda gps: ElasticFarm(gps, E, NU, (-2e4, -2e4, 0.0)),
                               spec.dirichlet(), spec.loads(), element=(family, degree), qdegree=qdegree,
                               options=TIGHT, log=lambda *a, **k: None)
     rows = []

@@ -170,8 +170,8 @@ def test_pictures_of_the_last_step_are_rendered(short_run):
 
 def test_each_render_gets_its_own_x_server_and_a_failed_one_is_named():
     """coupling.render.display: two at once get different displays (Xvfb -displayfd picks a free one), each
-    served by a live Xvfb (its socket accepts a connection) that is stopped on exit; an Xvfb that cannot start raises OSError
-    with Xvfb's own message."""
+    served by a live Xvfb (its socket accepts a connection) that is stopped on exit; an Xvfb that cannot start raises
+    OSError with Xvfb's own message."""
     import socket
     from coupling.render import display
 
@@ -285,16 +285,18 @@ def test_existing_output_is_not_overwritten(tmp_path):
 
 def test_ranks_checking_options_late_still_start(tmp_path):
     """Rank 0 fills --out while rank 1 still checks the options: both start (one verdict for all)."""
-    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY, str(ROOT / "tests" / "mpi_start_check.py"),
-                        "late", str(tmp_path / "o")], capture_output=True, text=True, env=ENV, timeout=120)
+    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY,
+                        str(ROOT / "tests" / "mpi_start_check.py"), "late", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=ENV, timeout=120)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "rank 0 started" in p.stdout and "rank 1 started" in p.stdout
 
 
 def test_an_exception_on_one_rank_ends_the_job(tmp_path):
     """An uncaught exception on rank 1 only aborts the 2-rank job (it used to hang at exit)."""
-    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY, str(ROOT / "tests" / "mpi_start_check.py"),
-                        "raise", str(tmp_path / "o")], capture_output=True, text=True, env=ENV, timeout=120)
+    p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY,
+                        str(ROOT / "tests" / "mpi_start_check.py"), "raise", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=ENV, timeout=120)
     assert p.returncode != 0 and "rank 1 fails alone" in p.stdout + p.stderr
     assert "rank 0 started" not in p.stdout
 

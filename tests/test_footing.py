@@ -24,7 +24,8 @@ def test_bad_meshes_exit_2_naming_the_problem(tmp_path, kind, words):
     """The original authors' footing.msh (no physical groups), a mesh with one inverted triangle, 10-node
     triangles, 3-node triangles under the footing's six-node elements (the mesh would move at its vertices
     only), a missing file: exit 2 with a message naming the problem, before any YADE process starts."""
-    path = {"authors": "/usr/share/doc/yade/examples/FEMxDEM/footing.msh", "missing": str(tmp_path / "none.msh")}.get(kind)
+    path = {"authors": "/usr/share/doc/yade/examples/FEMxDEM/footing.msh",
+            "missing": str(tmp_path / "none.msh")}.get(kind)
     if path is None:
         path = str(make(kind, tmp_path / f"{kind}.msh"))
     p = subprocess.run([PY, str(FOOTING), "--out", str(tmp_path / "o"), "--mesh-file", path], capture_output=True,

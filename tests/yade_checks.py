@@ -39,7 +39,8 @@ def main(work):
     r["prepared_json"] = json.load(open(a[:-8] + ".json"))
     packing.prepare(b, particles=60, pressure=1e5, seed=3)
     import bz2
-    strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # the run speed (steps/s) is the only difference  # noqa: E731
+    # the run speed (steps/s) is the only difference
+    strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # noqa: E731
     r["same_seed_same_file"] = strip(a) == strip(b)
     # the fast copy written by prepare gives the very bytes of the .xml.bz2; a stale one is not used
     from yade_rve import files, scenes as rve_module

@@ -47,7 +47,8 @@ def parser():
     sub.add_parser("parameters", help="list the material parameters --material takes, with defaults and units")
     rf = sub.add_parser("reference", help="pure-DEM test on one RVE")
     rf.add_argument("--rve", required=True, help="prepared RVE .xml.bz2")
-    rf.add_argument("--test", required=True, choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial", "undrained-biaxial"],
+    rf.add_argument("--test", required=True,
+                    choices=["biaxial", "simple-shear", "cyclic-simple-shear", "triaxial", "undrained-biaxial"],
                     help="triaxial: a 3D RVE (ezz controlled, sxx = syy = -pressure); the others: 2D; "
                          "undrained-biaxial: --pressure is the total confining stress, the pore fluid a "
                          "volumetric spring (--pore-pressure, --fluid-modulus)")

@@ -139,7 +139,8 @@ def summary():
     dim = dimension()
     s, _ = stress_and_tangent(dim)
     m = micro_state(dim=dim)
-    fabric = np.array([[m["fabric_xx"], m["fabric_xy"], m["fabric_xz"]], [m["fabric_xy"], m["fabric_yy"], m["fabric_yz"]],
+    fabric = np.array([[m["fabric_xx"], m["fabric_xy"], m["fabric_xz"]],
+                       [m["fabric_xy"], m["fabric_yy"], m["fabric_yz"]],
                        [m["fabric_xz"], m["fabric_yz"], m["fabric_zz"]]])[:dim, :dim]
     m.update(dim=dim, sliding=sliding_share(), particles=len(O.bodies), fabric=fabric.tolist(),
              **{f"stress_{'xyz'[i]}{'xyz'[j]}": float(v) for (i, j), v in zip(VOIGT_PAIRS[dim], s)})

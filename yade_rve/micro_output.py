@@ -41,7 +41,8 @@ def write_micro(state_path, out_dir, name):
     from .files import atomic_path
     os.makedirs(out_dir, exist_ok=True)
     O.load(str(state_path))
-    if not str(state_path).endswith(".xml.bz2") or os.path.dirname(os.path.abspath(state_path)) != os.path.abspath(out_dir):
+    in_place = os.path.dirname(os.path.abspath(state_path)) == os.path.abspath(out_dir)
+    if not str(state_path).endswith(".xml.bz2") or not in_place:
         with atomic_path(os.path.join(out_dir, f"{name}.xml.bz2")) as tmp:
             O.save(tmp)
     vtk = export.VTKExporter(os.path.join(out_dir, name))

@@ -103,7 +103,8 @@ def build_packing(particles, pressure, seed, loose, max_steps=400000, dim=2, mat
         O.bodies.append(b)
     O.dt = utils.PWaveTimeStep()
     mask = (1, 1, 0) if dim == 2 else (1, 1, 1)
-    ctrl = PeriTriaxController(dynCell=True, goal=Vector3(*[-pressure * m for m in mask]), stressMask=3 if dim == 2 else 7,
+    ctrl = PeriTriaxController(dynCell=True, goal=Vector3(*[-pressure * m for m in mask]),
+                               stressMask=3 if dim == 2 else 7,
                                relStressTol=1e-3, maxUnbalanced=1e-3, maxStrainRate=Vector3(*[0.5 * m for m in mask]),
                                doneHook=STOP_AFTER_THIS_STEP, label="compactor")
     O.tags["femxdem_dim"] = str(dim)

@@ -6,7 +6,8 @@ components strain-controlled (at the coupling's DEM rate, ``strain_per_step``
 per DEM step) and some stress-controlled by a servo that uses the RVE's
 Eq. 5 tangent.  The kinematics are the coupled RVE's (:func:`yade_rve.deformation._deform`):
 the discs carry the cell's spin (the skew part of the velocity gradient) in
-their angular velocities exactly while the cell turns at that rate.  Strains are engineering, from the cell's deformation gradient
+their angular velocities exactly while the cell turns at that rate.  Strains are engineering, from the
+cell's deformation gradient
 F (exx = Fxx - 1, eyy = Fyy - 1, gamma = Fxy, ev = det F - 1); stresses in Pa;
 tension positive throughout.  p = -(sxx + syy)/2 (positive in compression),
 q = sigma_1 - sigma_3 = sqrt((sxx - syy)^2 + 4 sxy^2).  Triaxial (3D): axial = ezz, p = -(sxx + syy + szz)/3,
