@@ -61,7 +61,9 @@ def particle_material(p, friction):
 # worker thread stops once the step is complete.  O.pause() from the hook would stop the loop at once, so
 # O.run(..., True) could return while the worker still finished that step, racing the next engine change or
 # run: a possible cause of the one CI run in which two same-seed packings differed from the 8th digit on
-# (not reproduced: 60 same-seed packings under five-fold CPU load were identical, before and after).
+# (not reproduced: 60 same-seed packings under five-fold CPU load were identical, before and after).  The
+# packings are those O.pause() gave; only the saved scene's stopAtIter differs (-1 against the last run's end:
+# unused, the RVEs are stepped by O.step).
 STOP_AFTER_THIS_STEP = "O.stopAtIter = O.iter + 1"
 
 
