@@ -307,5 +307,15 @@ class PersistentFarm:
             self.pool.base, self.pool.history = paths, []
         return paths
 
+    def trial_copies(self):
+        """Copies of its RVEs' memory a worker makes while an evaluation runs (coupling.memory): a fork trial
+        1, and with continued evaluations the fork holding the step's branch point 1 more; restore trials
+        none (each RVE's scene-string copy is already held)."""
+        return 0 if self.pool.trials != "fork" else (1 if self.tail is None else 2)
+
+    def held_mb(self):
+        """Private memory (MB) of the workers' processes that hold the RVEs, summed."""
+        return sum(w.private_mb() for w in self.pool.workers)
+
     def close(self):
         self.pool.close()

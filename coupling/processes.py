@@ -89,6 +89,11 @@ class Worker:
                 pass
         return max(rss)
 
+    def private_mb(self):
+        """Private memory (MB) of the worker's largest process (the one holding the RVEs), 0 if unknown."""
+        from .memory import private_mb
+        return max([0.0] + [private_mb(pid) for pid in process_tree(self.proc.pid)])
+
     def last_gp(self):
         """The Gauss point the worker last started to evaluate (from its log), or None."""
         self.log.flush()

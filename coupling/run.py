@@ -50,7 +50,7 @@ def retuned_config(out, step, retuned):
 
 def run(specimen, args, title):
     """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows."""
-    from . import checkpoint
+    from . import checkpoint, memory
     from .rve_files import rve_of
     from yade_rve.exchange import MICRO_KEYS
     comm = MPI.COMM_WORLD
@@ -100,6 +100,11 @@ def run(specimen, args, title):
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
                           options=opts, log=log, platens=specimen.platens(), **solver_options)
+    try:
+        memory.check_trials(solver.farm, comm, log)  # before any step: a run too large for fork trials stops here
+    except SystemExit:
+        solver.close()
+        raise
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))  # on the initial mesh, before any restore
     if resume:

@@ -231,3 +231,20 @@ def test_failure_after_an_accepted_sub_step_resumes_from_the_step_before(tmp_pat
     a, b = (read_csv(out / "response.csv") for out, _ in runs.values())
     assert list(a["step"]) == list(b["step"]) == [0, 1, 2, 3, 4, 5, 6]
     same(a, b, skip=("wall_seconds",))
+
+
+def test_a_run_too_large_for_fork_trials_stops_before_its_first_step(tmp_path, cache):
+    """Fork trials copy the workers' RVE memory while an evaluation runs (coupling.memory).  With less memory
+    available than one copy (FEMXDEM_MEMORY_AVAILABLE_MB = 1 stands in for a full machine) the run stops once
+    the workers hold their RVEs, before step 1: exit 2, naming --trials restore, no response written.  With
+    --trials restore (no copies) the same run completes."""
+    env = dict(ENV, FEMXDEM_MEMORY_AVAILABLE_MB="1")
+    cmd = [PY, str(ROOT / "demos" / "single_element.py"), *SHORT]
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "fork")], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 2 and "--trials restore" in p.stderr and "first evaluation" in p.stderr, p.stderr
+    assert "load step 1" not in p.stdout and not (tmp_path / "fork" / "response.csv").exists()
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "restore"), "--trials", "restore"], env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert len(read_csv(tmp_path / "restore" / "response.csv")["step"]) == 4

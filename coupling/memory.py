@@ -1,0 +1,88 @@
+"""Will the RVEs' trials fit in memory?  Checked once the workers hold their RVEs, before the first load step.
+
+A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
+and its DEM steps copy the pages they write: measured on the biaxial paper scale (256 400-disc RVEs per
+worker), 0.9 of the holder's private memory per fork.  With continued evaluations two such forks live while
+an evaluation runs (the step's branch point and the trial), so the workers' memory grows 2.8 times.  A run
+that cannot hold even one copy would be killed at its first evaluation: it stops here instead, with the
+advice to use ``--trials restore`` (no copies: each RVE keeps a scene-string copy of its converged state,
+which the holder's memory already includes, at about 11 ms per RVE and evaluation).
+"""
+import os
+import sys
+
+COPY_SHARE = 0.9  # of the holder's private memory, copied by one fork trial (README, "Backends")
+
+
+def available_mb():
+    """Memory this process may still use (MB): the smaller of /proc/meminfo's MemAvailable and its cgroup's
+    limit less its use (a batch job's --mem); ``FEMXDEM_MEMORY_AVAILABLE_MB`` overrides both.  None if
+    unknown."""
+    override = os.environ.get("FEMXDEM_MEMORY_AVAILABLE_MB")
+    if override:
+        return float(override)
+    found = []
+    try:
+        with open("/proc/meminfo") as f:
+            found += [int(l.split()[1]) / 1024 for l in f if l.startswith("MemAvailable:")]
+    except OSError:
+        pass
+    try:
+        with open("/proc/self/cgroup") as f:
+            path = [l.strip().split(":", 2)[2] for l in f if l.startswith("0::")][0]
+        base = os.path.join("/sys/fs/cgroup", path.lstrip("/"))
+        with open(os.path.join(base, "memory.max")) as f:
+            limit = f.read().strip()
+        if limit != "max":
+            with open(os.path.join(base, "memory.current")) as f:
+                found.append((int(limit) - int(f.read())) / 2 ** 20)
+    except (OSError, IndexError, ValueError):
+        pass
+    return min(found) if found else None
+
+
+def _size(mb):
+    return f"{mb / 1024:.1f} GB" if mb >= 1024 else f"{mb:.0f} MB"
+
+
+def private_mb(pid):
+    """Private memory (MB, clean and dirty) of process ``pid``; 0 if unknown."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            return sum(int(l.split()[1]) for l in f if l.startswith(("Private_Clean:", "Private_Dirty:"))) / 1024
+    except (OSError, ValueError):
+        return 0.0
+
+
+def trial_need_mb(farm):
+    """(MB that one trial copy of this rank's RVEs takes, the copies an evaluation holds at once) for
+    ``farm``; (0, 0) for a farm whose trials copy nothing."""
+    copies = farm.trial_copies() if hasattr(farm, "trial_copies") else 0
+    return (COPY_SHARE * farm.held_mb() if copies else 0.0), copies
+
+
+def check_trials(farm, comm, log):
+    """Stop the run (SystemExit, every rank) if the RVE trials of the ranks on this node cannot fit in its
+    memory even once; log a warning if all the copies an evaluation holds may not.  Sums over the ranks
+    of each node (MPI's shared-memory split)."""
+    from mpi4py import MPI
+    one, copies = trial_need_mb(farm)
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    one = node.allreduce(one, op=MPI.SUM)
+    copies = node.allreduce(copies, op=MPI.MAX)
+    avail = available_mb() if node.rank == 0 else None
+    avail = node.bcast(avail, root=0)
+    first_on_node = node.rank == 0
+    node.Free()
+    short = avail is not None and one > avail
+    if comm.allreduce(short, op=MPI.LOR):
+        if short and first_on_node:
+            print(f"error: the RVE trials need about {_size(one)} per copy on this node (the workers hold "
+                  f"{_size(one / COPY_SHARE)}; an evaluation makes {copies} copies), but {_size(avail)} is "
+                  "available: the run would be killed at its first evaluation. Use --trials restore (no "
+                  "copies; about 11 ms more per RVE and evaluation), fewer RVEs, or more nodes (mpirun)",
+                  file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    if avail is not None and copies * one > avail:
+        log(f"  warning: an evaluation's {copies} trial copies of the RVEs may need about {_size(copies * one)} on "
+            f"this node, {_size(avail)} available; if the run is killed, use --trials restore", flush=True)
