@@ -3,10 +3,11 @@
 A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
 and its DEM steps copy the pages they write: measured on the biaxial paper scale (256 400-disc RVEs per
 worker), 0.9 of the holder's private memory per fork.  With continued evaluations two such forks live while
-an evaluation runs (the step's branch point and the trial), so the workers' memory grows 2.8 times.  A run
-that cannot hold even one copy would be killed at its first evaluation: it stops here instead, with the
-advice to use ``--trials restore`` (no copies: each RVE keeps a scene-string copy of its converged state,
-which the holder's memory already includes, at about 11 ms per RVE and evaluation).
+an evaluation runs (the step's branch point and the trial), and every evaluation writes all its RVEs: the
+workers' memory grew 2.8 times.  A run whose copies do not fit would be killed at its first evaluation: it
+stops here instead, with the advice to use ``--trials restore`` (no copies: each RVE keeps a scene-string
+copy of its converged state, which the holder's memory already includes, at about 11 ms per RVE and
+evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes (e.g. to run anyway).
 """
 import os
 import sys
@@ -61,28 +62,25 @@ def trial_need_mb(farm):
     return (COPY_SHARE * farm.held_mb() if copies else 0.0), copies
 
 
-def check_trials(farm, comm, log):
-    """Stop the run (SystemExit, every rank) if the RVE trials of the ranks on this node cannot fit in its
-    memory even once; log a warning if all the copies an evaluation holds may not.  Sums over the ranks
-    of each node (MPI's shared-memory split)."""
+def check_trials(farm, comm):
+    """Stop the run (SystemExit 2, every rank, the message once per node) if the trial copies an evaluation
+    makes of the RVEs of the ranks on a node (trial_need_mb, summed over the node's ranks: MPI's
+    shared-memory split) exceed the memory available there."""
     from mpi4py import MPI
     one, copies = trial_need_mb(farm)
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-    one = node.allreduce(one, op=MPI.SUM)
+    need = node.allreduce(one * copies, op=MPI.SUM)
+    held = node.allreduce(one / COPY_SHARE if copies else 0.0, op=MPI.SUM)
     copies = node.allreduce(copies, op=MPI.MAX)
-    avail = available_mb() if node.rank == 0 else None
-    avail = node.bcast(avail, root=0)
+    avail = node.bcast(available_mb() if node.rank == 0 else None, root=0)
     first_on_node = node.rank == 0
     node.Free()
-    short = avail is not None and one > avail
+    short = avail is not None and need > avail
     if comm.allreduce(short, op=MPI.LOR):
         if short and first_on_node:
-            print(f"error: the RVE trials need about {_size(one)} per copy on this node (the workers hold "
-                  f"{_size(one / COPY_SHARE)}; an evaluation makes {copies} copies), but {_size(avail)} is "
-                  "available: the run would be killed at its first evaluation. Use --trials restore (no "
-                  "copies; about 11 ms more per RVE and evaluation), fewer RVEs, or more nodes (mpirun)",
-                  file=sys.stderr, flush=True)
+            print(f"error: the RVE trials need about {_size(need)} more on this node while an evaluation runs "
+                  f"({copies} copies of {COPY_SHARE:g} x the {_size(held)} the workers hold), but {_size(avail)} "
+                  "is available: the run would be killed at its first evaluation. Use --trials restore (no "
+                  "copies; about 11 ms more per RVE and evaluation), fewer RVEs, or more nodes (mpirun); "
+                  "FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes", file=sys.stderr, flush=True)
         raise SystemExit(2)
-    if avail is not None and copies * one > avail:
-        log(f"  warning: an evaluation's {copies} trial copies of the RVEs may need about {_size(copies * one)} on "
-            f"this node, {_size(avail)} available; if the run is killed, use --trials restore", flush=True)

@@ -101,7 +101,7 @@ def run(specimen, args, title):
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
                           options=opts, log=log, platens=specimen.platens(), **solver_options)
     try:
-        memory.check_trials(solver.farm, comm, log)  # before any step: a run too large for fork trials stops here
+        memory.check_trials(solver.farm, comm)  # before any step: a run too large for fork trials stops here
     except SystemExit:
         solver.close()
         raise
