@@ -1,10 +1,11 @@
 """Will the RVEs' trials fit in memory?  Checked once the workers hold their RVEs, before the first load step.
 
 A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
-and its DEM steps copy the pages they write: measured on the biaxial paper scale (256 400-disc RVEs per
-worker), 0.9 of the holder's private memory per fork.  With continued evaluations two such forks live while
-an evaluation runs (the step's branch point and the trial), and every evaluation writes all its RVEs: the
-workers' memory grew 2.8 times.  A run whose copies do not fit would be killed at its first evaluation: it
+and its DEM steps copy the pages they write: 0.29, 0.66 and 0.78 of the holder's private memory per fork
+for 16, 128 and 512 RVEs of 400 discs (``benchmarks/trial_memory.py``; about 1.0 MB per RVE).  With
+continued evaluations two such forks live while an evaluation runs (the step's branch point and the
+trial), and every evaluation writes all its RVEs: the three processes took 2.6 to 3.1 times the holder's
+private memory.  A run whose copies do not fit would be killed at its first evaluation: it
 stops here instead, with the advice to use ``--trials restore`` (no copies: each RVE keeps a scene-string
 copy of its converged state, which the holder's memory already includes, at about 11 ms per RVE and
 evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes (e.g. to run anyway).
@@ -12,7 +13,7 @@ evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes 
 import os
 import sys
 
-COPY_SHARE = 0.9  # of the holder's private memory, copied by one fork trial (README, "Backends")
+COPY_SHARE = 0.8  # of the holder's private memory, copied by one fork trial (0.78 measured at 512 RVEs)
 
 
 def available_mb():

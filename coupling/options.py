@@ -62,7 +62,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
     ap.add_argument("--trials", default="fork", choices=TRIALS,
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
-                         "RVEs (default; about 2.8 x the workers' memory while it runs), or restoring "
+                         "RVEs (default; about 2.6 x the workers' memory while it runs), or restoring "
                          "scene-string copies (about 11 ms more per RVE and evaluation, no copies)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=3e-2,

@@ -1,0 +1,85 @@
+"""How much memory a fork trial copies: coupling.memory's COPY_SHARE, measured.
+
+A worker with continued evaluations (the default) holds, while an evaluation runs, the converged RVEs (the
+holder), a fork that ran every RVE to its step's branch point and a fork of that which runs the rest (the
+trial).  Each fork's DEM steps copy the pages they write.  This builds that chain on a worker's share of the
+paper scale (16, 128 and 512 RVEs of the paper's 400 discs; 256 at the paper scale on 2 cores; a biaxial
+step of 0.1 % at the demos' DEM rate, 3e-5) and
+reads each process's memory (/proc/PID/smaps_rollup): the holder's private memory before it forks, the
+shares of it that the branch point and the trial copy (their private dirty pages), and the chain's total
+(the three processes' proportional set sizes) against the holder.  The share grows with the RVEs, as the
+part of the process that is not RVEs (Python, YADE) weighs less.  One process and its forks, about a
+minute, about 2 GB.  Writes benchmarks/results/trial_memory.csv.
+
+Usage: scripts/py benchmarks/trial_memory.py [RVES ...]
+"""
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from runner import write_rows  # noqa: E402
+
+STEP = np.array([[3e-4, 0.0], [0.0, -1e-3]])  # a biaxial load step's increment (lateral extension, compression)
+
+
+def rollup_mb(pid, *fields):
+    """The sum of ``fields`` of /proc/PID/smaps_rollup (MB)."""
+    with open(f"/proc/{pid}/smaps_rollup") as f:
+        return sum(int(l.split()[1]) for l in f if l.split(":")[0] in fields) / 1024
+
+
+def chain(rves):
+    """(private MB of the holder before it forks, the copies (private dirty MB) of the branch-point fork and
+    of the trial fork, the three processes' proportional set size (MB) summed), measured while all three
+    live, as in a worker's evaluation."""
+    holder = os.getpid()
+    before = rollup_mb(holder, "Private_Clean", "Private_Dirty")
+    r, w = os.pipe()
+    branch = os.fork()
+    if branch == 0:  # the branch point: every RVE three quarters along the step
+        os.close(r)
+        for rve in rves:
+            rve.begin(STEP)
+        trial = os.fork()
+        if trial == 0:  # the trial: the rest of the step
+            for rve in rves:
+                rve.apply(STEP)
+            me, parent = os.getpid(), os.getppid()
+            sizes = [rollup_mb(parent, "Private_Dirty"), rollup_mb(me, "Private_Dirty"),
+                     sum(rollup_mb(p, "Pss") for p in (holder, parent, me))]
+            os.write(w, " ".join(map(str, sizes)).encode())
+            os._exit(0)
+        os.waitpid(trial, 0)
+        os._exit(0)
+    os.close(w)
+    with os.fdopen(r) as f:
+        sizes = [float(x) for x in f.read().split()]
+    os.waitpid(branch, 0)
+    return [before] + sizes
+
+
+def main():
+    from coupling.rve_files import prepared_rve
+    from yade_rve.rve import RVE
+    from yade_rve.scenes import scene_string
+    state = scene_string(prepared_rve(400, 1e5, 1))
+    rows, rves = [], []
+    for n in [int(a) for a in sys.argv[1:]] or (16, 128, 512):
+        rves += [RVE(state, strain_per_step=3e-5, own_scene=True, snapshots=False) for _ in range(n - len(rves))]
+        for rve in rves:  # stepped once and committed, as a worker's RVEs are after the first load step
+            rve.apply(STEP)
+            rve.commit()
+        holder, branch, trial, pss = chain(rves)
+        rows.append(dict(rves=n, holder_mb=holder, branch_copy_mb=branch, trial_copy_mb=trial, chain_pss_mb=pss,
+                         branch_share=branch / holder, trial_share=trial / holder, chain_over_holder=pss / holder))
+        print(f"{n} RVEs: holder {holder:.0f} MB private; copies: branch point {branch:.0f} MB ({branch / holder:.2f} "
+              f"of it), trial {trial:.0f} MB ({trial / holder:.2f}); the three processes {pss:.0f} MB "
+              f"({pss / holder:.2f} x the holder)", flush=True)
+    write_rows("trial_memory.csv", rows)
+
+
+if __name__ == "__main__":
+    main()
