@@ -25,16 +25,11 @@ from runner import write_rows  # noqa: E402
 STEP = np.array([[3e-4, 0.0], [0.0, -1e-3]])  # a biaxial load step's increment (lateral extension, compression)
 
 
-def rollup_mb(pid, *fields):
-    """The sum of ``fields`` of /proc/PID/smaps_rollup (MB)."""
-    with open(f"/proc/{pid}/smaps_rollup") as f:
-        return sum(int(l.split()[1]) for l in f if l.split(":")[0] in fields) / 1024
-
-
 def chain(rves):
     """(private MB of the holder before it forks, the copies (private dirty MB) of the branch-point fork and
     of the trial fork, the three processes' proportional set size (MB) summed), measured while all three
     live, as in a worker's evaluation."""
+    from coupling.memory import rollup_mb
     holder = os.getpid()
     before = rollup_mb(holder, "Private_Clean", "Private_Dirty")
     r, w = os.pipe()

@@ -47,13 +47,18 @@ def _size(mb):
     return f"{mb / 1024:.1f} GB" if mb >= 1024 else f"{mb:.0f} MB"
 
 
-def private_mb(pid):
-    """Private memory (MB, clean and dirty) of process ``pid``; 0 if unknown."""
+def rollup_mb(pid, *fields):
+    """The sum of the ``fields`` (e.g. "Pss") of process ``pid``'s /proc/PID/smaps_rollup, MB; 0 if unknown."""
     try:
         with open(f"/proc/{pid}/smaps_rollup") as f:
-            return sum(int(l.split()[1]) for l in f if l.startswith(("Private_Clean:", "Private_Dirty:"))) / 1024
-    except (OSError, ValueError):
+            return sum(int(l.split()[1]) for l in f if l.split(":")[0] in fields) / 1024
+    except (OSError, ValueError, IndexError):
         return 0.0
+
+
+def private_mb(pid):
+    """Private memory (MB, clean and dirty) of process ``pid``; 0 if unknown."""
+    return rollup_mb(pid, "Private_Clean", "Private_Dirty")
 
 
 def trial_need_mb(farm):

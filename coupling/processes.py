@@ -58,6 +58,15 @@ def process_tree(pid):
     return tree
 
 
+def _rss_mb(pid):
+    """Resident memory (MB) of process ``pid``, 0 if unknown."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return sum(int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS:"))
+    except OSError:
+        return 0.0
+
+
 class Worker:
     """One YADE worker (``python -m yade_rve worker``) on unbuffered pipes, with its log.
 
@@ -78,21 +87,18 @@ class Worker:
     def receive(self, deadline):
         return exchange.receive(self.proc.stdout, deadline)
 
+    def _largest(self, measure):
+        """The largest ``measure(pid)`` (MB) over the worker's processes: the one holding the RVEs."""
+        return max([0.0] + [measure(pid) for pid in process_tree(self.proc.pid)])
+
     def rss_mb(self):
         """Resident memory (MB) of the worker's largest process (the one holding the RVEs), 0 if unknown."""
-        rss = [0.0]
-        for pid in process_tree(self.proc.pid):
-            try:
-                with open(f"/proc/{pid}/status") as f:
-                    rss += [int(l.split()[1]) / 1024 for l in f if l.startswith("VmRSS:")]
-            except OSError:
-                pass
-        return max(rss)
+        return self._largest(_rss_mb)
 
     def private_mb(self):
         """Private memory (MB) of the worker's largest process (the one holding the RVEs), 0 if unknown."""
         from .memory import private_mb
-        return max([0.0] + [private_mb(pid) for pid in process_tree(self.proc.pid)])
+        return self._largest(private_mb)
 
     def last_gp(self):
         """The Gauss point the worker last started to evaluate (from its log), or None."""
