@@ -46,6 +46,7 @@ VARIANTS = {
     "continuation 2": ["--continuation", 2],
     "branch 0.1": ["--branch-distance", 0.1],
     "utol 1e-2": ["--utol", 1e-2],
+    "extrapolation 0.5": ["--extrapolation", 0.5],
 }
 # rows of earlier runs whose code is gone, renamed here (their error is against the same tight run: a restart
 # run repeats bit for bit)

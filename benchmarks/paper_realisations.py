@@ -82,10 +82,14 @@ RUNS = {  # name: (method, DEM rate, options)
     # up to 3 x that (the default floor)
     **{f"rtol 5e-3, rate {label}": ("rtol", r, ["--rtol", 5e-3, "--steps", 20])
        for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
+    # the predictor extrapolated by half the change between the last two steps' increments (the default: the
+    # last step's increment alone)
+    **{f"extrapolation 0.5, rate {label}": ("extrapolation", r, ["--extrapolation", 0.5, "--steps", 20])
+       for label, r in (("2.9e-5", 2.9e-5), ("3e-5", 3e-5), ("3.1e-5", 3.1e-5))},
 }
 # the committed paper-scale runs at the default rate 3e-5 (benchmarks/paper_scale.py's variants): their method
 COMMITTED = {"default": "default", "restarts": "restarts", "default 2 ranks": "default",
-             "default previous": "default"}  # (the default's run before the latest: another realisation)
+             "default rerun": "default"}  # (a5cac1f's run, another realisation; f127a92's equals the latest)
 EARLIER = "earlier run (9d881ea)"
 CURVES = "paper_realisations_curves.csv"
 LIMIT = 0.02  # floor 2 compares to 2 % axial strain
@@ -137,7 +141,7 @@ def all_runs():
 
 def group(name, method):
     """The setting a run measures: its method, or for a candidate its name without the DEM rate."""
-    return name.split(", rate")[0] if method in ("branch", "utol", "rtol") else method
+    return name.split(", rate")[0] if method in ("branch", "utol", "rtol", "extrapolation") else method
 
 
 def report():
@@ -180,7 +184,7 @@ def chart(runs, table, base):
     ref_qp = ref["q"] / ref["p"]
     colour = {"default": "tab:blue", "restarts": "tab:orange", "tight": "k", "earlier": "tab:red",
               "tail": "tab:green", "branch 0.1": "tab:purple", "branch 0.15": "tab:pink", "utol 1e-2": "tab:brown",
-              "rtol 5e-3": "tab:olive",
+              "rtol 5e-3": "tab:olive", "extrapolation 0.5": "tab:gray",
               "converged": "k", "continued tight": "tab:cyan"}
 
     def colour_of(n, method):

@@ -4,8 +4,9 @@ Runs ``demos/biaxial.py --paper`` (8 x 16 Q1, 512 RVEs of 400 discs, 100 steps o
 outputs (pure-DEM reference, micro output, pictures, checkpoints by wall time) for each variant named on
 the command line: ``default`` (no extra option: continued evaluations, ``--continuation on``) and
 ``restarts`` (``--continuation off``: every iteration restarts the RVEs from their converged states, the
-default before this change); ``default 2 ranks`` (under ``mpirun -n 2``) and ``branch 0.1``
-(``--branch-distance 0.1``, a candidate: continued evaluations restart sooner).  Each run's
+default before this change); ``default 2 ranks`` (under ``mpirun -n 2``), ``branch 0.1``
+(``--branch-distance 0.1``, a candidate: continued evaluations restart sooner) and ``extrapolation 0.5``
+(``--extrapolation 0.5``, a candidate: the predictor adds half the change between the last two steps).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
@@ -25,13 +26,19 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows  # noqa: E402
 
 VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": [],
-            "branch 0.1": ["--branch-distance", "0.1"]}  # a candidate (benchmarks/README.md)
+            "branch 0.1": ["--branch-distance", "0.1"],  # a candidate (benchmarks/README.md)
+            "extrapolation 0.5": ["--extrapolation", "0.5"]}  # a candidate: half the predictor's extrapolation
 RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
 # rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
 CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)",
-           # the default's run before the latest (its curve and band kept as paper_scale_default_previous*.csv)
-           "default, previous run": "the same command measured at f127a92 (2026-12-16), on the machine then 1.20 "
-                                    "times faster per evaluation"}
+           # the default's runs before the latest (their curves and bands kept as paper_scale_default_previous*.csv
+           # and paper_scale_default_rerun*.csv): the latest, on a new machine with a freshly prepared RVE, repeats
+           # the f127a92 run to the last digit; the re-run in between, whose RVE came from that session's cache,
+           # parts from both at the peak step
+           "default, previous run": "the same command measured at f127a92 (2026-12-16), on the machine then 1.27 "
+                                    "times faster: the latest run's result to the last digit",
+           "default, re-run": "the same command measured at a5cac1f (2026-12-17) with that session's cached RVE: "
+                              "another realisation from the peak step on (397 evaluations)"}
 
 
 def result_stem(variant):

@@ -69,9 +69,11 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
                   tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
                   frac_prev=np.array(solver.frac_prev),
-                  drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev))
-    if solver.du_prev is not None:
-        arrays["du_prev"] = solver.du_prev
+                  drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev),
+                  drive_prev2=np.array([] if solver.drive_prev2 is None else solver.drive_prev2))
+    for name in ("du_prev", "du_prev2"):  # the predictor's last two converged increments
+        if getattr(solver, name) is not None:
+            arrays[name] = getattr(solver, name)
     arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})
     arrays.update(solver.checkpoint_arrays())
     for i, (t, u, cells) in enumerate(history):

@@ -53,6 +53,9 @@ class NewtonOptions:
     # a continued evaluation restarts the RVEs instead when the increment has moved by more than this (relative to
     # it) from the one its branch point lies on: the continued path would be mostly the first iterate's
     branch_distance: float = 0.25
+    # the predictor's share of the change between the last two converged increments added to the last one (0: the
+    # last one alone); only where the last two steps were driven alike (see coupling.solver.predict)
+    extrapolation: float = 0.0
 
 
 def continue_after(continuation):

@@ -13,7 +13,7 @@ from .newton import NewtonOptions, continue_after
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
-TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "max_iter", "max_cuts")
+TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation", "max_iter", "max_cuts")
 RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
 
 
@@ -79,6 +79,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--branch-distance", type=float, default=NewtonOptions.branch_distance,
                     help="a continued evaluation restarts the RVEs instead when the increment has moved by more "
                          "than this (relative to it) from the one its branch point lies on")
+    ap.add_argument("--extrapolation", type=float, default=NewtonOptions.extrapolation,
+                    help="the predictor adds this share of the change between the last two steps' increments to "
+                         "the last one (0: the last one alone; where the two steps were driven alike)")
     ap.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -181,6 +184,8 @@ def _check(args):
         bad("--tail", f"must be in (0, 1], got {args.tail}")
     if not getattr(args, "branch_distance", NewtonOptions.branch_distance) > 0:
         bad("--branch-distance", f"must be positive, got {args.branch_distance}")
+    if not 0 <= getattr(args, "extrapolation", 0.0) <= 1:
+        bad("--extrapolation", f"must be in [0, 1], got {args.extrapolation}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
     if getattr(args, "floor_factor", 0.0) < 0:

@@ -89,7 +89,7 @@ class PoroSolver(MultiscaleSolver):
         self.p = fem.Function(self.Q, name="pore_pressure")      # converged, Pa
         self.p.x.array[:] = self.fluid.pore_pressure
         self.dp, self.ddp = fem.Function(self.Q, name="pore_pressure_increment"), fem.Function(self.Q)
-        self.dp_prev = None
+        self.dp_prev = self.dp_prev2 = None  # the last two converged pore-pressure increments (the predictor)
         scalar = fem.FunctionSpace(msh, ufl.FiniteElement("Quadrature", msh.ufl_cell(), degree=q.degree,
                                                           quad_scheme="default"))
         self.storage, self.kappa = fem.Function(scalar), fem.Function(scalar)
@@ -152,10 +152,11 @@ class PoroSolver(MultiscaleSolver):
         self.dp.x.array[:] = 0.0
 
     def predict(self, fraction):
-        """The mechanics' predictor, with the previous step's pore-pressure increment scaled alike."""
+        """The mechanics' predictor, with the pore-pressure increments weighted alike."""
         ok = super().predict(fraction)
+        w1, w2 = self.predict_weights
         if ok and self.dp_prev is not None:
-            self.dp.x.array[:] = self.dp_prev * self.predict_scale
+            self.dp.x.array[:] = w1 * self.dp_prev + (w2 * self.dp_prev2 if w2 and self.dp_prev2 is not None else 0.0)
         return ok
 
     def residual(self):
@@ -194,7 +195,7 @@ class PoroSolver(MultiscaleSolver):
 
     def converged(self, fraction):
         super().converged(fraction)
-        self.dp_prev = self.dp.x.array.copy()
+        self.dp_prev2, self.dp_prev = self.dp_prev, self.dp.x.array.copy()
 
     def accept(self):
         """The step's pore pressure becomes the converged one; then the mechanics' accept (RVEs committed, mesh
@@ -217,13 +218,14 @@ class PoroSolver(MultiscaleSolver):
 
     def checkpoint_arrays(self):
         out = dict(pore_pressure=self.p.x.array)
-        if self.dp_prev is not None:
-            out["dp_prev"] = self.dp_prev
+        for name in ("dp_prev", "dp_prev2"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
         return out
 
     def restore_arrays(self, data):
         self.p.x.array[:] = data["pore_pressure"]
-        self.dp_prev = data.get("dp_prev")
+        self.dp_prev, self.dp_prev2 = data.get("dp_prev"), data.get("dp_prev2")
 
     def extra_fields(self):
         """The pore pressure (nodal, Pa), the cells' mean excess pore pressure over the initial one (Pa), the Darcy

@@ -86,6 +86,7 @@ def run(specimen, args, title):
                          max_cuts=args.max_cuts, acceleration=args.acceleration,
                          floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
+                         extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
                          continuation=getattr(args, "continuation", "off"))
     mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
     log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
@@ -120,6 +121,9 @@ def run(specimen, args, title):
         solver.du_prev, solver.frac_prev = data.get("du_prev"), float(data["frac_prev"])
         drive = data.get("drive_prev")
         solver.drive_prev = drive if drive is not None and drive.size else None
+        solver.du_prev2 = data.get("du_prev2")
+        drive = data.get("drive_prev2")
+        solver.drive_prev2 = drive if drive is not None and drive.size else None
         solver.step_count = first = saved["step"]
         solver.acc_dev = acc_dev = data["acc_dev"]
         rows = saved["rows"]

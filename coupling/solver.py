@@ -25,6 +25,16 @@ from .forms import LinearizedProblem, mechanics_forms
 from .newton import NewtonLoop, NewtonOptions
 from .quadrature import QuadratureMap
 
+def _drive_scale(drive, prev):
+    """The factor that scales the prescribed increments ``prev`` onto ``drive`` (least squares; 0 if none)."""
+    return float(drive @ prev / (prev @ prev)) if prev is not None and prev @ prev > 0 else 0.0
+
+
+def _parallel(drive, prev):
+    """True if the prescribed increments ``drive`` and ``prev`` are parallel (either sense)."""
+    return abs(float(drive @ prev)) >= (1 - 1e-9) * float(np.linalg.norm(drive) * np.linalg.norm(prev)) > 0
+
+
 MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
 
 
@@ -64,6 +74,7 @@ class MultiscaleSolver(Measures):
         self.step_count = 0
         self.du_prev, self.frac_prev = None, 1.0  # last converged increment, for the predictor
         self.drive_prev = None                    # and its prescribed increments
+        self.du_prev2, self.drive_prev2 = None, None  # the converged increment before, for the extrapolation
         self.set_material(stress, tangent)
         self.stress_conv, self.tangent_conv = stress, tangent
         self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
@@ -111,20 +122,35 @@ class MultiscaleSolver(Measures):
         self.du.x.array[:] = 0.0
         self.set_material(self.stress_conv, self.tangent_conv)
 
-    def predict(self, fraction):
-        """The previous step's increment, scaled by the ratio of the prescribed increments (negative after a
-        reversal): in a steady loading path it is close to this one.  True if it was evaluated.
+    def predictor_weights(self, fraction):
+        """(w1, w2): the predictor of the (sub)step ``fraction`` is w1 du_prev + w2 du_prev2 (the last two
+        converged increments).  w1 scales the last increment by the ratio of the prescribed increments
+        (negative after a reversal): in a steady loading path it is close to this one.  With
+        ``options.extrapolation`` a > 0 and the two steps before driven alike (prescribed increments parallel
+        to this step's, in its sense), a x the change between their scaled increments is added:
+        w1 = (1 + a) s1, w2 = -a s2.  (0, 0): no predictor.
 
-        (Measured: extrapolating linearly from the step before as well costs more evaluations, not fewer:
-        the converged increments carry the RVEs' noise, which the extrapolation doubles.)"""
+        (Measured: the whole change (a = 1) costs more evaluations, not fewer: the converged increments
+        carry the RVEs' noise, which the extrapolation doubles; benchmarks/README.md.)"""
+        if self.du_prev is None:
+            return 0.0, 0.0
         drive = self.dirichlet.drive(fraction)
         # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
         prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
-        scale = float(drive @ prev / (prev @ prev)) if prev @ prev > 0 else 0.0
-        self.predict_scale = scale  # (a coupled problem scales its other unknowns' increments alike)
-        if self.du_prev is None or scale == 0.0:
+        s1, a = _drive_scale(drive, prev), self.options.extrapolation
+        if a > 0 and s1 > 0 and self.du_prev2 is not None and _parallel(drive, prev):
+            s2 = _drive_scale(drive, self.drive_prev2)
+            if s2 > 0 and _parallel(drive, self.drive_prev2):
+                return (1 + a) * s1, -a * s2
+        return s1, 0.0
+
+    def predict(self, fraction):
+        """Start from the predicted increment (predictor_weights; kept as ``predict_weights`` for a coupled
+        problem's other unknowns) and evaluate it.  True if it was evaluated."""
+        w1, w2 = self.predict_weights = self.predictor_weights(fraction)
+        if w1 == 0.0:
             return False
-        self.du.x.array[:] = self.du_prev * scale
+        self.du.x.array[:] = w1 * self.du_prev + (w2 * self.du_prev2 if w2 else 0.0)
         if self.evaluate() is None:  # a predictor too large for the RVEs: start from zero instead
             self.du.x.array[:] = 0.0
             self.set_material(self.stress_conv, self.tangent_conv)
@@ -192,6 +218,7 @@ class MultiscaleSolver(Measures):
 
     def converged(self, fraction):
         self._last, self._last_steps = self._trial, self._trial_steps
+        self.du_prev2, self.drive_prev2 = self.du_prev, self.drive_prev
         self.du_prev, self.frac_prev = self.du.x.array.copy(), fraction
         self.drive_prev = self.dirichlet.drive(fraction)
 

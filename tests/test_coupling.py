@@ -245,6 +245,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
                                        (["--continuation", "0"], "--continuation"),
                                        (["--relax", "1e-3", "--continuation", "on"], "--continuation"),
                                        (["--branch-distance", "0"], "--branch-distance"),
+                                       (["--extrapolation", "1.5"], "--extrapolation"),
                                        (["--rt", "1e-3"], "--rt"), (["--pap"], "--pap")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
@@ -492,3 +493,29 @@ def test_checkpoint_policy_keeps_unscheduled_checkpoints_within_its_budget():
         p = Policy(every, 10.0, 4, 2, MPI.COMM_SELF)
         p.clock = lambda: 0.0
         assert p.affordable() is expected
+
+
+def test_the_predictor_extrapolates_only_along_a_steady_drive():
+    """The predictor's weights on the last two converged increments (du_prev, du_prev2): the last one scaled
+    to this step's prescribed increments; with --extrapolation a, plus a x the change between the two, and only
+    where the two steps before were driven in this step's direction and sense (closed forms)."""
+    from types import SimpleNamespace
+    from coupling.newton import NewtonOptions
+    from coupling.solver import MultiscaleSolver
+
+    def weights(a, drive, prev, prev2, fraction=1.0):
+        s = SimpleNamespace(du_prev=np.ones(3), du_prev2=np.ones(3), drive_prev=np.array(prev),
+                            drive_prev2=None if prev2 is None else np.array(prev2), frac_prev=1.0,
+                            options=NewtonOptions(extrapolation=a),
+                            dirichlet=SimpleNamespace(drive=lambda f: f * np.array(drive)))
+        return MultiscaleSolver.predictor_weights(s, fraction)
+    steady = ([-1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 0.0])
+    assert weights(0.0, *steady) == (1.0, 0.0)                              # the last increment alone
+    assert np.allclose(weights(0.5, *steady), (1.5, -0.5))                  # du1 + 0.5 (du1 - du2)
+    assert np.allclose(weights(0.5, *steady, fraction=0.5), (0.75, -0.25))  # a cut step: both scaled by 1/2
+    assert np.allclose(weights(0.5, [-1e-3, 0.0], [-5e-4, 0.0], [-1e-3, 0.0]), (3.0, -0.5))  # after a cut
+    assert weights(0.5, [1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 0.0]) == (-1.0, 0.0)  # a reversal: no extrapolation
+    assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], [1e-3, 0.0]) == (1.0, 0.0)   # the step after one
+    assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 1e-3]) == (1.0, 0.0)  # another direction before
+    assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], None) == (1.0, 0.0)    # the first steps: one increment
+    assert weights(0.5, [], [], []) == (0.0, 0.0)                          # nothing prescribed: no predictor

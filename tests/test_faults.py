@@ -89,8 +89,9 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
 
 
 RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2
+    # (with the extrapolated predictor: step 3's predictor needs the increments of steps 1 and 2 from the checkpoint)
     "single_element": ("single_element", ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3",
-                                          "--no-reference", "--checkpoint-every", "2"]),
+                                          "--no-reference", "--checkpoint-every", "2", "--extrapolation", "0.5"]),
     # 3D: eight sphere RVEs in one brick
     "single_element_3d": ("single_element", ["--dim", "3", "--particles", "100", "--steps", "4", "--strain-per-step",
                                              "2e-3", "--no-reference", "--checkpoint-every", "2"]),
