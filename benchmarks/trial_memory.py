@@ -9,9 +9,11 @@ reads each process's memory (/proc/PID/smaps_rollup): the holder's private memor
 shares of it that the branch point and the trial copy (their private dirty pages), and the chain's total
 (the three processes' proportional set sizes) against the holder.  The share grows with the RVEs, as the
 part of the process that is not RVEs (Python, YADE) weighs less.  One process and its forks, about a
-minute, about 2 GB.  Writes benchmarks/results/trial_memory.csv.
+minute, about 2 GB.  ``--dim 3``: the same for the 3D paper RVE (1000 spheres; 16, 64 and 128 of them, a
+triaxial step of 0.1 %), appended as rows of dim 3.  Writes benchmarks/results/trial_memory.csv (the rows of the
+other dimension kept).
 
-Usage: scripts/py benchmarks/trial_memory.py [RVES ...]
+Usage: scripts/py benchmarks/trial_memory.py [--dim 3] [RVES ...]
 """
 import os
 import sys
@@ -22,10 +24,13 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from runner import write_rows  # noqa: E402
 
-STEP = np.array([[3e-4, 0.0], [0.0, -1e-3]])  # a biaxial load step's increment (lateral extension, compression)
+# a load step's increment (lateral extension, axial compression): biaxial (2D), triaxial (3D)
+STEPS = {2: np.array([[3e-4, 0.0], [0.0, -1e-3]]), 3: np.diag([1.5e-4, 1.5e-4, -1e-3])}
+PARTICLES = {2: 400, 3: 1000}  # the paper RVEs: discs (demos/biaxial.py --paper), spheres (demos/triaxial.py)
+COUNTS = {2: (16, 128, 512), 3: (16, 64, 128)}
 
 
-def chain(rves):
+def chain(rves, step):
     """(private MB of the holder before it forks, the copies (private dirty MB) of the branch-point fork and
     of the trial fork, the three processes' proportional set size (MB) summed), measured while all three
     live, as in a worker's evaluation."""
@@ -37,11 +42,11 @@ def chain(rves):
     if branch == 0:  # the branch point: every RVE three quarters along the step
         os.close(r)
         for rve in rves:
-            rve.begin(STEP)
+            rve.begin(step)
         trial = os.fork()
         if trial == 0:  # the trial: the rest of the step
             for rve in rves:
-                rve.apply(STEP)
+                rve.apply(step)
             me, parent = os.getpid(), os.getppid()
             sizes = [rollup_mb(parent, "Private_Dirty"), rollup_mb(me, "Private_Dirty"),
                      sum(rollup_mb(p, "Pss") for p in (holder, parent, me))]
@@ -60,21 +65,29 @@ def main():
     from coupling.rve_files import prepared_rve
     from yade_rve.rve import RVE
     from yade_rve.scenes import scene_string
-    state = scene_string(prepared_rve(400, 1e5, 1))
+    from runner import RESULTS, read_rows
+    args = sys.argv[1:]
+    dim = 3 if args[:2] == ["--dim", "3"] else 2
+    args = args[2:] if dim == 3 else args
+    step = STEPS[dim]
+    state = scene_string(prepared_rve(PARTICLES[dim], 1e5, 1, dim=dim))
     rows, rves = [], []
-    for n in [int(a) for a in sys.argv[1:]] or (16, 128, 512):
+    for n in [int(a) for a in args] or COUNTS[dim]:
         rves += [RVE(state, strain_per_step=3e-5, own_scene=True, snapshots=False) for _ in range(n - len(rves))]
         for rve in rves:  # stepped once and committed, as a worker's RVEs are after the first load step
-            rve.apply(STEP)
+            rve.apply(step)
             rve.commit()
-        holder, branch, trial, pss = chain(rves)
-        rows.append(dict(rves=n, holder_mb=holder, branch_copy_mb=branch, trial_copy_mb=trial, chain_pss_mb=pss,
-                         branch_share=branch / holder, trial_share=trial / holder, chain_over_holder=pss / holder))
-        print(f"{n} RVEs: holder {holder:.0f} MB private; copies: branch point {branch:.0f} MB ({branch / holder:.2f} "
-              f"of it), trial {trial:.0f} MB ({trial / holder:.2f}); the three processes {pss:.0f} MB "
-              f"({pss / holder:.2f} x the holder)", flush=True)
-    write_rows("trial_memory.csv", rows)
-
+        holder, branch, trial, pss = chain(rves, step)
+        rows.append(dict(dim=dim, particles=PARTICLES[dim], rves=n, holder_mb=holder, branch_copy_mb=branch,
+                         trial_copy_mb=trial, chain_pss_mb=pss, branch_share=branch / holder,
+                         trial_share=trial / holder, chain_over_holder=pss / holder))
+        print(f"{dim}D, {n} RVEs of {PARTICLES[dim]}: holder {holder:.0f} MB private; copies: branch point "
+              f"{branch:.0f} MB ({branch / holder:.2f} of it), trial {trial:.0f} MB ({trial / holder:.2f}); the three "
+              f"processes {pss:.0f} MB ({pss / holder:.2f} x the holder)", flush=True)
+    csv = os.path.join(RESULTS, "trial_memory.csv")
+    kept = [dict(r, rves=int(r["rves"]), dim=int(r.get("dim") or 2), particles=int(r.get("particles") or 400))
+            for r in (read_rows("trial_memory.csv") if os.path.exists(csv) else [])]
+    write_rows("trial_memory.csv", [r for r in kept if r["dim"] != dim] + rows)
 
 if __name__ == "__main__":
     main()

@@ -2,7 +2,9 @@
 
 A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
 and its DEM steps copy the pages they write: 0.29, 0.66 and 0.78 of the holder's private memory per fork
-for 16, 128 and 512 RVEs of 400 discs (``benchmarks/trial_memory.py``; about 1.0 MB per RVE).  With
+for 16, 128 and 512 RVEs of 400 discs (``benchmarks/trial_memory.py``; about 1.0 MB per RVE), 0.18, 0.41 and
+0.53 for 16, 64 and 128 RVEs of 1000 spheres (3.1 MB per RVE).  The share grows with the RVEs towards that
+of an RVE's own memory (the copies' growth over the holder's): 0.83 in 2D, 0.74 in 3D.  With
 continued evaluations two such forks live while an evaluation runs (the step's branch point and the
 trial), and every evaluation writes all its RVEs: the three processes took 2.6 to 3.1 times the holder's
 private memory.  A run whose copies do not fit would be killed at its first evaluation: it
@@ -13,7 +15,7 @@ evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes 
 import os
 import sys
 
-COPY_SHARE = 0.8  # of the holder's private memory, copied by one fork trial (0.78 measured at 512 RVEs)
+COPY_SHARE = 0.85  # of the holder's private memory, copied by one fork trial (an RVE's share: 0.83 measured)
 
 
 def available_mb():
