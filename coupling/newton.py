@@ -54,7 +54,7 @@ class NewtonOptions:
     # it) from the one its branch point lies on: the continued path would be mostly the first iterate's
     branch_distance: float = 0.25
     # the predictor's share of the change between the last two converged increments added to the last one (0: the
-    # last one alone); only where the last two steps were driven alike (see coupling.solver.predict)
+    # last one alone); only where the last two steps were driven alike (coupling.solver.predictor_weights)
     extrapolation: float = 0.0
 
 

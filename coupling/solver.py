@@ -25,6 +25,7 @@ from .forms import LinearizedProblem, mechanics_forms
 from .newton import NewtonLoop, NewtonOptions
 from .quadrature import QuadratureMap
 
+
 def _drive_scale(drive, prev):
     """The factor that scales the prescribed increments ``prev`` onto ``drive`` (least squares; 0 if none)."""
     return float(drive @ prev / (prev @ prev)) if prev is not None and prev @ prev > 0 else 0.0
