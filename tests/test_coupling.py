@@ -517,5 +517,7 @@ def test_the_predictor_extrapolates_only_along_a_steady_drive():
     assert weights(0.5, [1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 0.0]) == (-1.0, 0.0)  # a reversal: no extrapolation
     assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], [1e-3, 0.0]) == (1.0, 0.0)   # the step after one
     assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 1e-3]) == (1.0, 0.0)  # another direction before
+    assert weights(0.5, [-1e-3, 0.0], [1e-3, 0.0], [-1e-3, 0.0]) == (-1.0, 0.0)   # the last step reversed
+    assert weights(0.5, [-1e-3, 0.0], [-1e-3, 1e-3], [-1e-3, 0.0]) == (0.5, 0.0)  # the last step another way
     assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], None) == (1.0, 0.0)    # the first steps: one increment
     assert weights(0.5, [], [], []) == (0.0, 0.0)                          # nothing prescribed: no predictor
