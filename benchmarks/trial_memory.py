@@ -84,10 +84,12 @@ def main():
         print(f"{dim}D, {n} RVEs of {PARTICLES[dim]}: holder {holder:.0f} MB private; copies: branch point "
               f"{branch:.0f} MB ({branch / holder:.2f} of it), trial {trial:.0f} MB ({trial / holder:.2f}); the three "
               f"processes {pss:.0f} MB ({pss / holder:.2f} x the holder)", flush=True)
-    csv = os.path.join(RESULTS, "trial_memory.csv")
+    # the other dimension's rows are kept (rows written before the dim column are 2D)
+    path = os.path.join(RESULTS, "trial_memory.csv")
     kept = [dict(r, rves=int(r["rves"]), dim=int(r.get("dim") or 2), particles=int(r.get("particles") or 400))
-            for r in (read_rows("trial_memory.csv") if os.path.exists(csv) else [])]
+            for r in (read_rows("trial_memory.csv") if os.path.exists(path) else [])]
     write_rows("trial_memory.csv", [r for r in kept if r["dim"] != dim] + rows)
+
 
 if __name__ == "__main__":
     main()

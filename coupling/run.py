@@ -118,12 +118,11 @@ def run(specimen, args, title):
         solver.set_material(solver.stress_conv, solver.tangent_conv)
         solver.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
         solver.restore_arrays(data)
-        solver.du_prev, solver.frac_prev = data.get("du_prev"), float(data["frac_prev"])
-        drive = data.get("drive_prev")
-        solver.drive_prev = drive if drive is not None and drive.size else None
-        solver.du_prev2 = data.get("du_prev2")
-        drive = data.get("drive_prev2")
-        solver.drive_prev2 = drive if drive is not None and drive.size else None
+        solver.frac_prev = float(data["frac_prev"])
+        for k in ("", "2"):  # the predictor's last two converged increments and their drives (empty: none)
+            drive = data.get(f"drive_prev{k}")
+            setattr(solver, f"du_prev{k}", data.get(f"du_prev{k}"))
+            setattr(solver, f"drive_prev{k}", drive if drive is not None and drive.size else None)
         solver.step_count = first = saved["step"]
         solver.acc_dev = acc_dev = data["acc_dev"]
         rows = saved["rows"]
