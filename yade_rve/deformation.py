@@ -41,7 +41,7 @@ def matrix_root(m, n, rtol=1e-17, max_terms=300):
     increments of order 1e-3.  (A bound relative to the identity instead would leave
     errors of 1e-13 in the increment per DEM step, which the DEM amplifies.)"""
     a = m - np.eye(3)
-    size = np.max(np.abs(a))
+    size = np.abs(a).max()
     if size > 0.5:
         raise ValueError(f"deformation increment too large for one RVE step: max|dH| = {size:.3g}")
     log, p = np.zeros((3, 3)), np.eye(3)
@@ -49,15 +49,15 @@ def matrix_root(m, n, rtol=1e-17, max_terms=300):
         p = p @ a
         term = ((-1) ** (k + 1) / k) * p
         log += term
-        if np.max(np.abs(term)) <= rtol * size:
+        if np.abs(term).max() <= rtol * size:
             break
     x = log / n
-    size = np.max(np.abs(x))
+    size = np.abs(x).max()
     out, p = np.eye(3), np.eye(3)
     for k in range(1, max_terms + 1):
         p = p @ x / k
         out += p
-        if np.max(np.abs(p)) <= rtol * size:
+        if np.abs(p).max() <= rtol * size:
             break
     return out
 

@@ -58,10 +58,10 @@ def stress_and_tangent(dim=None):
     """
     dim = dim or dimension()
     s, t = utils.getStressAndTangent(volume=0, symmetry=True)
-    s = np.array(s)
+    # YADE's matrices indexed element by element: converting them whole to numpy costs ~0.1 ms per call,
+    # a few percent of a continued evaluation
     rows = YADE_ROWS[dim]
-    d = np.array(t)[np.ix_(rows, rows)]
-    d = np.triu(d) + np.triu(d, 1).T
+    d = np.array([[t[min(a, b), max(a, b)] for b in rows] for a in rows])
     return np.array([0.5 * (s[i, j] + s[j, i]) for i, j in VOIGT_PAIRS[dim]]), d
 
 
