@@ -1,6 +1,7 @@
 """The dolfinx multiscale solver: elastic Newton check, Gauss-point identities, real multiscale runs."""
 import json
 import os
+import re
 import subprocess
 
 import numpy as np
@@ -150,6 +151,17 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert "DEM work" in log
     cfg = json.load(open(out / "config.json"))
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
+
+
+@pytest.mark.slow
+def test_yade_workers_remove_their_temporary_folders(short_run):
+    """``import yade`` makes a folder /tmp/yade-XXXXXX that only YADE's launcher removes; the persistent
+    workers, which end with os._exit, remove theirs (yade_rve.yade_env), so runs leave none behind."""
+    out, _ = short_run
+    logs = sorted((out / "work").glob("rank*/logs/worker_*.log"))
+    folders = [re.search(r"its temporary folder (\S+)", p.read_text()).group(1) for p in logs]
+    assert logs and all(os.path.basename(f).startswith("yade-") for f in folders), folders
+    assert [f for f in folders if os.path.exists(f)] == []
 
 
 @pytest.mark.slow

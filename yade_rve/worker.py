@@ -206,8 +206,9 @@ def serve(trials="fork"):
     t0 = time.perf_counter()
     from .rve import RVE
     from .scenes import is_scene_string, scene_string
-    print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s",
-          file=sys.stderr, flush=True)
+    from .yade_env import TEMP_FOLDER, remove_temp_folder
+    print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s; "
+          f"its temporary folder {TEMP_FOLDER}", file=sys.stderr, flush=True)
     rves = {}
     branching = [False]  # loaded for continued evaluations (fork: each evaluation holds its branch point)
 
@@ -270,6 +271,7 @@ def serve(trials="fork"):
         try:
             req = exchange.receive(inp)
         except EOFError:
+            remove_temp_folder(last_of_chain=True)
             return 0
         cmd = req.get("cmd")
         if fork and trial is not None:
@@ -288,6 +290,7 @@ def serve(trials="fork"):
             discarded.reap()
             discarded = None
         if cmd == "quit":
+            remove_temp_folder(last_of_chain=True)
             exchange.send(out, exchange.answer_ok(None))
             sys.stderr.flush()
             os._exit(0)  # YADE's scenes need no tidying up (Python's exit would spend ~0.1 s on it)

@@ -10,9 +10,16 @@ Start-up cost: ``yade.runtime`` imports IPython (about 0.3 s, a third of
 interactive shell, so while YADE is imported a placeholder module carrying
 the installed IPython's version stands in for it and is removed right after:
 a later ``import IPython`` gets the real one.
+
+Temporary folder: ``import yade`` creates a folder ``/tmp/yade-XXXXXX`` for its temporary files and
+only YADE's own launcher removes it.  Here the process that imported YADE removes it when it exits
+(:func:`remove_temp_folder`; the persistent worker, which ends with ``os._exit``, calls it itself), so
+that runs do not leave one empty folder per YADE process behind.
 """
+import atexit
 import importlib.util
 import os
+import shutil
 import sys
 import types
 
@@ -61,3 +68,24 @@ from yade.wrapper import (  # noqa: E402,F401
     InteractionLoop, Ig2_Sphere_Sphere_ScGeom, Ip2_FrictMat_FrictMat_FrictPhys,
     Law2_ScGeom_FrictPhys_CundallStrack, NewtonIntegrator, PeriTriaxController,
 )
+
+
+def _temp_folder():
+    """The folder YADE made for its temporary files at import (``/tmp/yade-XXXXXX``), or None."""
+    folder = os.path.dirname(O.tmpFilename())
+    return folder if os.path.basename(folder).startswith("yade-") else None
+
+
+TEMP_FOLDER = _temp_folder()
+_OWNER = os.getpid()
+
+
+def remove_temp_folder(last_of_chain=False):
+    """Remove YADE's temporary folder (see the module doc): at the exit of the process that imported YADE, or
+    when ``last_of_chain`` (the last of a chain of forks that share the folder, e.g. a persistent worker
+    told to quit)."""
+    if TEMP_FOLDER and (last_of_chain or os.getpid() == _OWNER):
+        shutil.rmtree(TEMP_FOLDER, ignore_errors=True)
+
+
+atexit.register(remove_temp_folder)
