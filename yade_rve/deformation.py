@@ -152,7 +152,10 @@ def begin_stage(dH, ns, hold, states):
     _steps(1)                # this step still runs at the old (zero) rate: YADE's one-step lag
     _add_spin(states, spin)  # particles turn with the cell's rigid rotation: objectivity
     _steps(hold)
-    return dict(dH=dH, ns=int(ns), hold=hold, lgrad=lgrad, spin=spin, f0=f0)
+    # the inverse of the deformation run to the branch point, for the tails towards other increments (computed
+    # here, in the process that holds the branch point, once for all its continued evaluations)
+    branch_inverse = np.linalg.inv(np.linalg.matrix_power(np.eye(3) + O.dt * lgrad, hold + 1))
+    return dict(dH=dH, ns=int(ns), hold=hold, lgrad=lgrad, spin=spin, f0=f0, branch_inverse=branch_inverse)
 
 
 def finish_stage(stage, dH, states, strain_per_step):
@@ -170,8 +173,7 @@ def finish_stage(stage, dH, states, strain_per_step):
     if np.array_equal(dH, stage["dH"]):
         _steps(stage["ns"] - 1 - stage["hold"])
     else:
-        step = np.eye(3) + O.dt * stage["lgrad"]
-        rest = inc @ np.linalg.inv(np.linalg.matrix_power(step, stage["hold"] + 1))
+        rest = inc @ stage["branch_inverse"]
         n = dem_steps_for(rest - np.eye(3), strain_per_step, least=1)
         lgrad = (matrix_root(rest, n) - np.eye(3)) / O.dt
         O.cell.velGrad = _m3(lgrad)
