@@ -13,7 +13,8 @@ below rtol and the *pending* correction below utol, or when the residual has sta
 3 x rtol: coupling.newton.at_floor), ``restarts`` (``--continuation off``: every iteration restarts the
 RVEs from their converged states, the default before), the floor off, utol 0.1, rtol 2e-2 with utol 0.1,
 rtol 5e-3,
-a tail of 0.1 and 0.5 of the DEM steps, and two restarts before the continued evaluations.  Rows carried
+a tail of 0.1 and 0.5 of the DEM steps, two restarts before the continued evaluations, the extrapolated
+predictor (0.5) and the carried relaxation (``--carry-relaxation 2``).  Rows carried
 from earlier runs (``carried`` = the code they ran, not kept): the acceptance test before the floor (the
 *last applied* correction below utol, no floor; commit 4c5e9fc), a Broyden secant update of each RVE's
 tangent, a linearly extrapolated predictor, continuation with a check of the accepted iterate from the
@@ -47,6 +48,7 @@ VARIANTS = {
     "branch 0.1": ["--branch-distance", 0.1],
     "utol 1e-2": ["--utol", 1e-2],
     "extrapolation 0.5": ["--extrapolation", 0.5],
+    "carry relaxation 2": ["--carry-relaxation", 2],
 }
 # rows of earlier runs whose code is gone, renamed here (their error is against the same tight run: a restart
 # run repeats bit for bit)

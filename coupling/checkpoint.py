@@ -68,7 +68,7 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     solver.farm.save_states(os.path.join(tmp, "states"))
     arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
                   tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
-                  frac_prev=np.array(solver.frac_prev),
+                  frac_prev=np.array(solver.frac_prev), relaxation_prev=np.array(solver.relaxation_prev),
                   drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev),
                   drive_prev2=np.array([] if solver.drive_prev2 is None else solver.drive_prev2))
     for name in ("du_prev", "du_prev2"):  # the predictor's last two converged increments

@@ -15,6 +15,10 @@ any later problem: 3D, u-p) through one load step.  The system provides:
   line), or None when the iterate diverged (``diverged`` then says why): the iteration failed, not the
   material; ``continued``: the RVEs go on from their last trials instead of the converged states;
 * ``converged(fraction)``, ``accept()``, ``revert()``; ``step_count``, the load steps done;
+* optionally ``steady(fraction) -> bool`` (this (sub)step's prescribed increments continue the last converged
+  one's: parallel, in its sense) and an attribute ``relaxation_prev`` (the first Aitken factor of the last
+  converged (sub)step, kept by the loop): with ``carry_relaxation`` the first correction of a steady step is
+  relaxed by it (:meth:`NewtonLoop.first_relaxation`);
 * optionally ``before_cut()``: called once when a load step is about to be cut for the first time, the system
   back at the last converged load step (the run checkpoints it there, so that a failure after an accepted
   sub-step can still be resumed).
@@ -56,6 +60,9 @@ class NewtonOptions:
     # the predictor's share of the change between the last two converged increments added to the last one (0: the
     # last one alone); only where the last two steps were driven alike (coupling.solver.predictor_weights)
     extrapolation: float = 0.0
+    # the first correction of a steadily driven step is relaxed by the first Aitken factor of the step before,
+    # clipped to [1, carry_relaxation] (0: off, every step's first correction unrelaxed; see first_relaxation)
+    carry_relaxation: float = 0.0
 
 
 def continue_after(continuation):
@@ -106,9 +113,10 @@ def aitken(omega, prev, raw):
 
     The elastic (Eq. 5) tangent over-estimates the stiffness of a yielding RVE, so plain iterations converge
     linearly; the factor extrapolates that linear convergence.  Clipped to [0.2, 5] against noisy RVEs.
-    Returns (omega, raw) for the next call."""
+    Returns (omega, raw) for the next call; the first call (``prev`` None) keeps ``omega``, the (sub)step's
+    first relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
     if prev is None:
-        return 1.0, raw
+        return omega, raw
     diff = raw - prev
     dd = diff.dot(diff)
     omega = 1.0 if dd == 0 else float(np.clip(-omega * prev.dot(diff) / dd, 0.2, 5.0))
@@ -120,6 +128,26 @@ class NewtonLoop:
 
     def __init__(self, system, options, log):
         self.system, self.options, self.log = system, options, log
+
+    def first_relaxation(self, fraction):
+        """The relaxation of the (sub)step's first correction: 1, or with ``options.carry_relaxation`` c > 0 and
+        Aitken relaxation, where the system says that this (sub)step continues the last one's loading
+        (``steady``), the first Aitken factor of the last converged (sub)step (``relaxation_prev``) clipped to
+        [1, c].  The Eq. 5 tangent of a yielding RVE is too stiff by a factor that changes little from one
+        step to the next; Aitken measures it only from a step's second correction on."""
+        opt, sys_ = self.options, self.system
+        if opt.carry_relaxation <= 0 or opt.acceleration != "aitken":
+            return 1.0
+        steady = getattr(sys_, "steady", None)
+        if steady is None or not steady(fraction):
+            return 1.0
+        return float(np.clip(getattr(sys_, "relaxation_prev", 1.0), 1.0, max(opt.carry_relaxation, 1.0)))
+
+    def _carry(self, first_update):
+        """Keep the (sub)step's first Aitken factor for the next one's first correction (None: it had none;
+        the last one kept stays)."""
+        if first_update is not None and hasattr(self.system, "relaxation_prev"):
+            self.system.relaxation_prev = float(first_update)
 
     def solve(self, fraction):
         """Try one (sub)step of ``fraction`` of a full step; return (converged, evaluations, last (residual,
@@ -133,7 +161,7 @@ class NewtonLoop:
         opt, sys_ = self.options, self.system
         after = continue_after(opt.continuation)
         sys_.start(fraction)
-        prev, omega = None, 1.0
+        prev, omega, first_update = None, self.first_relaxation(fraction), None
         evals = 1 if opt.predictor and sys_.predict(fraction) else 0
         res = sys_.residual()
         residuals = [res] if evals else []
@@ -143,15 +171,19 @@ class NewtonLoop:
         while True:
             raw = sys_.solve_correction()
             new_omega, new_prev = aitken(omega, prev, raw) if opt.acceleration == "aitken" else (1.0, raw)
+            if prev is not None and first_update is None:
+                first_update = new_omega
             if evals:
                 pending = sys_.correction_size(new_omega, fraction)
                 last = (res, pending)
                 if res < 1e-10 or (res < opt.rtol and pending < opt.utol):
                     sys_.converged(fraction)
+                    self._carry(first_update)
                     return True, evals, last, float("nan")
                 if at_floor(residuals, pending, opt):
                     self.log(f"    residual floor {res:.2e} reached (correction {pending:.2e})", flush=True)
                     sys_.converged(fraction)
+                    self._carry(first_update)
                     return True, evals, last, res
             if evals >= opt.max_iter:
                 return False, evals, last, float("nan")
@@ -187,6 +219,7 @@ class NewtonLoop:
             iters += it
             if not ok:
                 sys_.revert()
+                self._carry(1.0)  # the (sub)step failed: its retry starts unrelaxed
                 if cuts == 0 and done == 0 and self.options.max_cuts > 0 and hasattr(sys_, "before_cut"):
                     sys_.before_cut()
                 cuts += 1

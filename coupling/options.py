@@ -13,7 +13,8 @@ from .newton import NewtonOptions, continue_after
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
-TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation", "max_iter", "max_cuts")
+TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation", "carry_relaxation", "max_iter",
+              "max_cuts")
 RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
 
 
@@ -82,6 +83,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--extrapolation", type=float, default=NewtonOptions.extrapolation,
                     help="the predictor adds this share of the change between the last two steps' increments to "
                          "the last one (0: the last one alone; where the two steps were driven alike)")
+    ap.add_argument("--carry-relaxation", type=float, default=NewtonOptions.carry_relaxation,
+                    help="relax the first correction of a steadily driven step by the first Aitken factor of the "
+                         "step before, clipped to [1, this] (0: off)")
     ap.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -186,6 +190,9 @@ def _check(args):
         bad("--branch-distance", f"must be positive, got {args.branch_distance}")
     if not 0 <= getattr(args, "extrapolation", 0.0) <= 1:
         bad("--extrapolation", f"must be in [0, 1], got {args.extrapolation}")
+    carry = getattr(args, "carry_relaxation", 0.0)
+    if not (carry == 0 or 1 <= carry <= 5):
+        bad("--carry-relaxation", f"must be 0 (off) or in [1, 5] (Aitken's own clip), got {carry}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
     if getattr(args, "floor_factor", 0.0) < 0:

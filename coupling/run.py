@@ -87,6 +87,7 @@ def run(specimen, args, title):
                          floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
+                         carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
                          continuation=getattr(args, "continuation", "off"))
     mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
     log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
@@ -119,6 +120,7 @@ def run(specimen, args, title):
         solver.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
         solver.restore_arrays(data)
         solver.frac_prev = float(data["frac_prev"])
+        solver.relaxation_prev = float(data.get("relaxation_prev", 1.0))  # (a checkpoint before it was kept: 1)
         for k in ("", "2"):  # the predictor's last two converged increments and their drives (empty: none)
             drive = data.get(f"drive_prev{k}")
             setattr(solver, f"du_prev{k}", data.get(f"du_prev{k}"))

@@ -76,6 +76,7 @@ class MultiscaleSolver(Measures):
         self.du_prev, self.frac_prev = None, 1.0  # last converged increment, for the predictor
         self.drive_prev = None                    # and its prescribed increments
         self.du_prev2, self.drive_prev2 = None, None  # the converged increment before, for the extrapolation
+        self.relaxation_prev = 1.0  # the last converged step's first Aitken factor (NewtonLoop.first_relaxation)
         self.set_material(stress, tangent)
         self.stress_conv, self.tangent_conv = stress, tangent
         self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
@@ -144,6 +145,15 @@ class MultiscaleSolver(Measures):
             if s2 > 0 and _parallel(drive, self.drive_prev2):
                 return (1 + a) * s1, -a * s2
         return s1, 0.0
+
+    def steady(self, fraction):
+        """True if the (sub)step ``fraction``'s prescribed increments continue the last converged step's:
+        parallel to them, in their sense (a reversal or another drive is not steady)."""
+        if self.du_prev is None:
+            return False
+        drive = self.dirichlet.drive(fraction)
+        prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
+        return _drive_scale(drive, prev) > 0 and _parallel(drive, prev)
 
     def predict(self, fraction):
         """Start from the predicted increment (predictor_weights; kept as ``predict_weights`` for a coupled

@@ -258,6 +258,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
                                        (["--relax", "1e-3", "--continuation", "on"], "--continuation"),
                                        (["--branch-distance", "0"], "--branch-distance"),
                                        (["--extrapolation", "1.5"], "--extrapolation"),
+                                       (["--carry-relaxation", "0.5"], "--carry-relaxation"),
                                        (["--rt", "1e-3"], "--rt"), (["--pap"], "--pap")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
@@ -451,6 +452,77 @@ def test_newton_floor_needs_a_stalled_small_residual_and_a_converged_displacemen
     assert not at_floor([3.2e-2, 3.1e-2], 1e-2, o)           # stalled above 3 rtol: a failure, not noise
     assert not at_floor([1.28e-2], 1e-2, o)                  # one residual says nothing about a stall
     assert not at_floor([1.30e-2, 1.28e-2], 1e-2, NewtonOptions(rtol=1e-2, floor_factor=0))
+
+
+class _LinearSystem:
+    """A NewtonLoop system (FEM-side test double): a linear response A du = f per load step, with a "tangent"
+    ``stiff`` x A too stiff, like the Eq. 5 tangent of a yielding RVE, and a drive ``sense`` per step."""
+
+    def __init__(self, stiff):
+        self.A = np.array([[3.0, 1.0], [1.0, 2.0]])
+        self.K = stiff * self.A
+        self.f = np.array([1.0, -0.5])
+        self.sense, self.step_count, self.relaxation_prev = 1.0, 0, 1.0
+        self.du = self.ddu = np.zeros(2)
+
+    def start(self, fraction):
+        self.du = np.zeros(2)
+
+    def steady(self, fraction):
+        return self.step_count > 0 and self.sense == self.last_sense
+
+    def residual(self):
+        self.r = self.sense * self.f - self.A @ self.du
+        return float(np.linalg.norm(self.r) / np.linalg.norm(self.f))
+
+    def solve_correction(self):
+        self.ddu = np.linalg.solve(self.K, self.r)
+        return self.ddu.copy()
+
+    def correction_size(self, omega, fraction):
+        return float(omega * np.linalg.norm(self.ddu) / max(np.linalg.norm(self.du + omega * self.ddu), 1e-30))
+
+    def apply_correction(self, omega, fraction):
+        size = self.correction_size(omega, fraction)
+        self.du = self.du + omega * self.ddu
+        return size
+
+    def evaluate(self, continued=False):
+        return "linear"
+
+    def converged(self, fraction):
+        self.last_sense = self.sense
+
+    def accept(self):
+        pass
+
+    def revert(self):
+        pass
+
+
+def test_a_steady_step_starts_relaxed_by_the_step_befores_first_aitken_factor():
+    """With --carry-relaxation c, a step driven like the one before relaxes its first correction by the first
+    Aitken factor of that step (clipped to [1, c]).  For a linear response with a tangent twice too stiff the
+    Aitken factor is 2 exactly: the next step then converges in one correction instead of two, a cap of 1.5
+    leaves a quarter of the error after it, and a reversal of the drive starts unrelaxed again."""
+    from coupling.newton import NewtonLoop, NewtonOptions
+
+    def evaluations(carry, senses=(1.0, 1.0)):
+        system = _LinearSystem(stiff=2.0)
+        loop = NewtonLoop(system, NewtonOptions(rtol=1e-9, utol=1e-9, predictor=False, carry_relaxation=carry),
+                          lambda *a, **k: None)
+        out = []
+        for sense in senses:
+            system.sense = sense
+            out.append(loop.step().iterations)
+            assert np.allclose(system.A @ system.du, sense * system.f, rtol=1e-9)
+        return out, system.relaxation_prev
+
+    assert evaluations(0.0) == ([2, 2], pytest.approx(2.0))  # the first Aitken factor: 2 (kept, not used)
+    assert evaluations(2.0) == ([2, 1], pytest.approx(2.0))  # the second step's first correction is exact
+    assert evaluations(5.0) == ([2, 1], pytest.approx(2.0))  # (the cap only clips)
+    assert evaluations(1.5)[0] == [2, 2]        # 1.5: a quarter of the error left, then Aitken
+    assert evaluations(2.0, senses=(1.0, -1.0))[0] == [2, 2]   # a reversal: not steady, unrelaxed
 
 
 def test_rve_field_assignment_depends_on_the_gauss_point_alone():

@@ -89,9 +89,11 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
 
 
 RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2
-    # (with the extrapolated predictor: step 3's predictor needs the increments of steps 1 and 2 from the checkpoint)
+    # (with the extrapolated predictor: step 3's predictor needs the increments of steps 1 and 2 from the checkpoint;
+    # with the carried relaxation, step 3's first correction needs step 2's first Aitken factor)
     "single_element": ("single_element", ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3",
-                                          "--no-reference", "--checkpoint-every", "2", "--extrapolation", "0.5"]),
+                                          "--no-reference", "--checkpoint-every", "2", "--extrapolation", "0.5",
+                                          "--carry-relaxation", "2"]),
     # 3D: eight sphere RVEs in one brick
     "single_element_3d": ("single_element", ["--dim", "3", "--particles", "100", "--steps", "4", "--strain-per-step",
                                              "2e-3", "--no-reference", "--checkpoint-every", "2"]),
