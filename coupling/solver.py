@@ -136,9 +136,7 @@ class MultiscaleSolver(Measures):
         carry the RVEs' noise, which the extrapolation doubles; benchmarks/README.md.)"""
         if self.du_prev is None:
             return 0.0, 0.0
-        drive = self.dirichlet.drive(fraction)
-        # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
-        prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
+        drive, prev = self._drives(fraction)
         s1, a = _drive_scale(drive, prev), self.options.extrapolation
         if a > 0 and s1 > 0 and self.du_prev2 is not None and _parallel(drive, prev):
             s2 = _drive_scale(drive, self.drive_prev2)
@@ -146,13 +144,18 @@ class MultiscaleSolver(Measures):
                 return (1 + a) * s1, -a * s2
         return s1, 0.0
 
+    def _drives(self, fraction):
+        """(this (sub)step's prescribed increments, the last converged step's)."""
+        # (a checkpoint written before drive_prev was saved: the previous step had the current increments)
+        prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
+        return self.dirichlet.drive(fraction), prev
+
     def steady(self, fraction):
         """True if the (sub)step ``fraction``'s prescribed increments continue the last converged step's:
         parallel to them, in their sense (a reversal or another drive is not steady)."""
         if self.du_prev is None:
             return False
-        drive = self.dirichlet.drive(fraction)
-        prev = self.drive_prev if self.drive_prev is not None else self.dirichlet.drive(self.frac_prev)
+        drive, prev = self._drives(fraction)
         return _drive_scale(drive, prev) > 0 and _parallel(drive, prev)
 
     def predict(self, fraction):

@@ -587,12 +587,21 @@ def test_the_predictor_extrapolates_only_along_a_steady_drive():
     from coupling.newton import NewtonOptions
     from coupling.solver import MultiscaleSolver
 
-    def weights(a, drive, prev, prev2, fraction=1.0):
+    def solver(a, drive, prev, prev2):
         s = SimpleNamespace(du_prev=np.ones(3), du_prev2=np.ones(3), drive_prev=np.array(prev),
                             drive_prev2=None if prev2 is None else np.array(prev2), frac_prev=1.0,
                             options=NewtonOptions(extrapolation=a),
                             dirichlet=SimpleNamespace(drive=lambda f: f * np.array(drive)))
-        return MultiscaleSolver.predictor_weights(s, fraction)
+        s._drives = lambda f: MultiscaleSolver._drives(s, f)
+        return s
+
+    def weights(a, drive, prev, prev2, fraction=1.0):
+        return MultiscaleSolver.predictor_weights(solver(a, drive, prev, prev2), fraction)
+
+    def steady(drive, prev, fraction=1.0):  # (the carried relaxation's test of the same drive)
+        return MultiscaleSolver.steady(solver(0.0, drive, prev, None), fraction)
+    assert steady([-1e-3, 0.0], [-1e-3, 0.0]) and steady([-1e-3, 0.0], [-1e-3, 0.0], fraction=0.5)
+    assert not steady([1e-3, 0.0], [-1e-3, 0.0]) and not steady([-1e-3, 0.0], [-1e-3, 1e-3])
     steady = ([-1e-3, 0.0], [-1e-3, 0.0], [-1e-3, 0.0])
     assert weights(0.0, *steady) == (1.0, 0.0)                              # the last increment alone
     assert np.allclose(weights(0.5, *steady), (1.5, -0.5))                  # du1 + 0.5 (du1 - du2)
