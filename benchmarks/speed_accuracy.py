@@ -228,7 +228,7 @@ def report(rows):
                                      f"{100 * r['qp_rms']:.2f} %)" for r in f))
     from yade_rve.files import save_figure
     from runner import RESULTS
-    fig.suptitle("cost and accuracy of each knob (measured before issue 15)", fontsize=11)
+    fig.suptitle("cost and accuracy of each knob", fontsize=11)
     save_figure(fig, os.path.join(RESULTS, "speed_accuracy.png"), dpi=90)
     print("wrote", os.path.join(RESULTS, "speed_accuracy.png"))
 
