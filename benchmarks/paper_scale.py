@@ -6,8 +6,10 @@ the command line: ``default`` (no extra option: continued evaluations, ``--conti
 ``restarts`` (``--continuation off``: every iteration restarts the RVEs from their converged states, the
 default before this change); ``default 2 ranks`` (under ``mpirun -n 2``), ``branch 0.1``
 (``--branch-distance 0.1``, a candidate: continued evaluations restart sooner) and ``extrapolation 0.5``
-(``--extrapolation 0.5``, a candidate: the predictor adds half the change between the last two steps) and
-``rtol 5e-3`` (``--rtol 5e-3``, a candidate: half the paper's residual tolerance).  Each run's
+(``--extrapolation 0.5``, a candidate: the predictor adds half the change between the last two steps),
+``rtol 5e-3`` (``--rtol 5e-3``, a candidate: half the paper's residual tolerance) and ``carry relaxation 2``
+(``--carry-relaxation 2``, a candidate: a steady step's first correction relaxed by the step before's first
+Aitken factor).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
@@ -29,7 +31,8 @@ from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_
 VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": [],
             "branch 0.1": ["--branch-distance", "0.1"],  # a candidate (benchmarks/README.md)
             "extrapolation 0.5": ["--extrapolation", "0.5"],  # a candidate: half the predictor's extrapolation
-            "rtol 5e-3": ["--rtol", "5e-3"]}  # a candidate: half the paper's residual tolerance
+            "rtol 5e-3": ["--rtol", "5e-3"],  # a candidate: half the paper's residual tolerance
+            "carry relaxation 2": ["--carry-relaxation", "2"]}  # a candidate: the first correction relaxed
 RANKS = {"default 2 ranks": 2}  # run under mpirun -n 2 (one worker per rank): the same method, another realisation
 # rows of runs.csv from code no longer in the project (kept with their commit; not re-run)
 CARRIED = {"continuation": "paused continuation, removed (5509869: the trial deformed on by the correction)",
