@@ -18,7 +18,7 @@ import numpy as np
 from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS, TRIALS
 
-from .farms import MAX_FAILURES, FarmError, finite, gp_key
+from .farms import MAX_FAILURES, FarmError, gp_key
 from .processes import Worker
 
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
@@ -106,10 +106,15 @@ class WorkerPool:
 
     @staticmethod
     def _non_finite(result):
-        for gp, (stress, tangent, _) in result.items():
-            if not finite(stress, tangent):
-                return gp
-        return None
+        """The first Gauss point of a worker's answer {gp: (stress, tangent, info)} whose stress or tangent is
+        not finite, else None (checked on the stacked arrays: one numpy call, not two per Gauss point)."""
+        if not result:
+            return None
+        gps = list(result)
+        ok = [np.isfinite(np.array([result[k][i] for k in gps], dtype=float)).reshape(len(gps), -1).all(axis=1)
+              for i in (0, 1)]
+        bad = np.flatnonzero(~(ok[0] & ok[1]))
+        return gps[bad[0]] if len(bad) else None
 
     def _recover(self, w, why, gp, kind):
         """Count the failure against its Gauss point, then restart worker w from saved states + replay."""
@@ -229,8 +234,8 @@ class PersistentFarm:
         t0, pool = time.perf_counter(), self.pool
         cmd = "continue" if continued else "evaluate"
         step_dH = {k: np.array(d) for k, d in zip(self.keys, dH)}
-        for k, d in step_dH.items():  # the DEM steps asked for (at most; a continued one runs a tail of them)
-            pool.asked[k] = float(exchange.dem_steps_for(d, self.strain_per_step))
+        # the DEM steps asked for (at most; a continued one runs a tail of them)
+        pool.asked.update(zip(self.keys, exchange.dem_steps_each(dH, self.strain_per_step).astype(float)))
         pool.chain = (pool.chain if continued else []) + [(cmd, step_dH)]
         res = {}
         for part in pool.all({w: exchange.request(cmd, dH=d) for w, d in self._by_worker(list(dH)).items()},

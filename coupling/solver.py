@@ -16,7 +16,7 @@ import numpy as np
 from dolfinx import fem
 from mpi4py import MPI
 
-from yade_rve.exchange import dem_steps_for
+from yade_rve.exchange import dem_steps_each
 
 from . import voigt
 from .conditions import Boundaries, DirichletIncrements
@@ -227,7 +227,7 @@ class MultiscaleSolver(Measures):
         # yade_rve.deformation), for the DEM work of the step if this trial is accepted
         rate = getattr(self.farm, "strain_per_step", None)
         self._trial_steps = steps if not continued else (self.comm.allreduce(
-            float(sum(dem_steps_for(d, rate) + 1 for d in dH)), op=MPI.SUM) if rate and steps > 0 else 0.0)
+            float(np.sum(dem_steps_each(dH, rate) + 1)), op=MPI.SUM) if rate and steps > 0 else 0.0)
         return f"DEM steps {steps:.0f}" + (" (continued)" if continued else "") + moved
 
     def converged(self, fraction):

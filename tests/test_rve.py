@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import PY, ROOT, run_py
-from yade_rve.exchange import MICRO_KEYS
+from yade_rve.exchange import MICRO_KEYS, dem_steps_each
 
 
 def measured(script, work):
@@ -20,6 +20,17 @@ def measured(script, work):
 @pytest.fixture(scope="module")
 def checks(tmp_path_factory):
     return measured("yade_checks.py", tmp_path_factory.mktemp("rve"))
+
+
+def test_dem_steps_of_a_stack_of_increments():
+    # no strain component faster than the rate per DEM step: ceil(max|dH| / rate), at least `least`
+    dH = np.zeros((4, 2, 2))
+    dH[1, 0, 1] = -1e-3          # 100 steps of 1e-5
+    dH[2, 1, 1] = 1.00000001e-3  # just over: 101
+    dH[3, 0, 0] = 3e-6           # fewer than `least`
+    assert dem_steps_each(dH, 1e-5).tolist() == [2, 100, 101, 2]
+    assert dem_steps_each(dH, 1e-5, least=1).tolist() == [1, 100, 101, 1]
+    assert dem_steps_each(np.zeros((0, 3, 3)), 1e-5).tolist() == []
 
 
 def test_prepared_packing_is_isotropic_at_target(checks):

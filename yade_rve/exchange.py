@@ -77,6 +77,16 @@ def dem_steps_for(dH, strain_per_step, least=2):
     return max(int(np.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), least)
 
 
+def dem_steps_each(dH, strain_per_step, least=2):
+    """:func:`dem_steps_for` of each increment of the stack ``dH`` (n, dim, dim), as an int array (n,): the
+    same numbers, without a Python call per Gauss point (the coupling asks for all of them every evaluation)."""
+    dH = np.asarray(dH, dtype=float)
+    if dH.size == 0:
+        return np.zeros(len(dH), dtype=int)
+    size = np.abs(dH).reshape(len(dH), -1).max(axis=1)
+    return np.maximum(np.ceil(size / strain_per_step - 1e-9).astype(int), least)
+
+
 def request(cmd, **fields):
     """A request message ``cmd`` (one of REQUESTS) with exactly its fields."""
     if cmd not in REQUESTS:

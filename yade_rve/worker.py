@@ -163,6 +163,7 @@ def _hold_branch(pipes, req, rves, answer, out):
         exchange.send(out, exchange.answer_failed(f"{type(e).__name__}: {e}"))
         os.write(reports_w, b"R")
         os._exit(0)
+    discarded = None  # the last trial process, killed but not yet reaped
     while True:
         child, trial = _fork_trial()
         if child:
@@ -172,11 +173,14 @@ def _hold_branch(pipes, req, rves, answer, out):
             exchange.send(out, ans)
             _await_order((trial[0], reports_w), [rves[gp] for gp in req["dH"]] if ans["ok"] else [])
             return
+        if discarded is not None:  # reaped once the next trial runs: its exit is off the critical path
+            discarded.reap()
+            discarded = None
         order = orders.read(1)
         if order == b"E":
             req = exchange.receive(orders)
             trial.discard()
-            trial.reap()
+            discarded = trial
             continue
         if order == b"C":
             trial.orders.write(b"C")  # the trial process takes over and tells the holder (T)
