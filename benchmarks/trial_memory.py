@@ -15,6 +15,7 @@ other dimension kept).
 
 Usage: scripts/py benchmarks/trial_memory.py [--dim 3] [RVES ...]
 """
+import argparse
 import os
 import sys
 
@@ -66,13 +67,16 @@ def main():
     from yade_rve.rve import RVE
     from yade_rve.scenes import scene_string
     from runner import RESULTS, read_rows
-    args = sys.argv[1:]
-    dim = 3 if args[:2] == ["--dim", "3"] else 2
-    args = args[2:] if dim == 3 else args
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2: 400-disc RVEs; 3: 1000-sphere RVEs")
+    ap.add_argument("rves", type=int, nargs="*", help="RVE counts (default: %s in 2D, %s in 3D)"
+                    % (COUNTS[2], COUNTS[3]))
+    args = ap.parse_args()
+    dim = args.dim
     step = STEPS[dim]
     state = scene_string(prepared_rve(PARTICLES[dim], 1e5, 1, dim=dim))
     rows, rves = [], []
-    for n in [int(a) for a in args] or COUNTS[dim]:
+    for n in args.rves or COUNTS[dim]:
         rves += [RVE(state, strain_per_step=3e-5, own_scene=True, snapshots=False) for _ in range(n - len(rves))]
         for rve in rves:  # stepped once and committed, as a worker's RVEs are after the first load step
             rve.apply(step)

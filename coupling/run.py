@@ -88,6 +88,7 @@ def run(specimen, args, title):
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
                          carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
+                         secant_scaling=getattr(args, "secant_scaling", NewtonOptions.secant_scaling),
                          continuation=getattr(args, "continuation", "off"))
     mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
     log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
@@ -203,8 +204,7 @@ def run(specimen, args, title):
         advice = ""
         if isinstance(e, NonConvergence):
             if e.done == 0 and saved < k - 1 and args.checkpoint_every != 0:  # still at step k - 1: keep it
-                checkpoint.save(out, k - 1, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
-                saved = k - 1
+                save_checkpoint(k - 1, f", step {k} failed to converge")
             advice = failure_advice(out, k, saved, e.done, args.checkpoint_every == 0)
         print(f"error: {e}{advice}", file=sys.stderr, flush=True)
         fields.close()
