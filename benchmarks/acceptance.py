@@ -49,8 +49,6 @@ VARIANTS = {
     "utol 1e-2": ["--utol", 1e-2],
     "extrapolation 0.5": ["--extrapolation", 0.5],
     "carry relaxation 2": ["--carry-relaxation", 2],
-    "secant 0.1": ["--secant-scaling", 0.1],
-    "secant 0.3": ["--secant-scaling", 0.3],
 }
 # rows of earlier runs whose code is gone, renamed here (their error is against the same tight run: a restart
 # run repeats bit for bit)

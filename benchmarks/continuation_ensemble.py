@@ -33,8 +33,7 @@ from runner import qp_error, read_rows, run_demo, write_figure, write_rows  # no
 VARIANTS = {n: ACCEPTANCE[n] for n in ("tight", "default", "restarts")}
 # candidates run only when named with --only (against the tight runs kept in the curves file)
 CANDIDATES = {**{n: ACCEPTANCE[n] for n in ("rtol 5e-3", "tail 0.1", "tail 0.5", "branch 0.1", "utol 1e-2",
-                                                "extrapolation 0.5", "carry relaxation 2",
-                                                "secant 0.1", "secant 0.3")},
+                                                "extrapolation 0.5", "carry relaxation 2")},
               "rtol 5e-3, tail 0.1": ACCEPTANCE["rtol 5e-3"] + ACCEPTANCE["tail 0.1"]}
 
 

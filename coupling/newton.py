@@ -63,10 +63,6 @@ class NewtonOptions:
     # the first correction of a steadily driven step is relaxed by the first Aitken factor of the step before,
     # clipped to [1, carry_relaxation] (0: off, every step's first correction unrelaxed; see first_relaxation)
     carry_relaxation: float = 0.0
-    # each Gauss point's tangent is scaled by the secant factor of its last converged step (the work its RVE
-    # did over that the Eq. 5 tangent predicts), clipped to [secant_scaling, 1] (0: off; see
-    # coupling.solver.MultiscaleSolver.secant_factors)
-    secant_scaling: float = 0.0
 
 
 def continue_after(continuation):

@@ -86,9 +86,6 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--carry-relaxation", type=float, default=NewtonOptions.carry_relaxation,
                     help="relax the first correction of a steadily driven step by the first Aitken factor of the "
                          "step before, clipped to [1, this] (0: off)")
-    ap.add_argument("--secant-scaling", type=float, default=NewtonOptions.secant_scaling,
-                    help="scale each Gauss point's RVE tangent in the Jacobian by its last step's secant factor "
-                         "(the work its RVE did over what the tangent predicts), clipped to [this, 1] (0: off)")
     ap.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -196,8 +193,6 @@ def _check(args):
     carry = getattr(args, "carry_relaxation", 0.0)
     if not (carry == 0 or 1 <= carry <= 5):
         bad("--carry-relaxation", f"must be 0 (off) or in [1, 5] (Aitken's own clip), got {carry}")
-    if not 0 <= getattr(args, "secant_scaling", 0.0) <= 1:
-        bad("--secant-scaling", f"must be in [0, 1] (0: off), got {args.secant_scaling}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
     if getattr(args, "floor_factor", 0.0) < 0:

@@ -88,7 +88,6 @@ def run(specimen, args, title):
                          branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                          extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
                          carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
-                         secant_scaling=getattr(args, "secant_scaling", NewtonOptions.secant_scaling),
                          continuation=getattr(args, "continuation", "off"))
     mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
     log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "

@@ -36,20 +36,6 @@ def _parallel(drive, prev):
     return abs(float(drive @ prev)) >= (1 - 1e-9) * float(np.linalg.norm(drive) * np.linalg.norm(prev)) > 0
 
 
-def secant_factors(dH, dstress, tangent, least):
-    """Per Gauss point, the secant factor of a converged step: the work its stress increment ``dstress``
-    (n, size) did on the step's strain increment (the symmetric part of ``dH`` (n, dim, dim), engineering
-    shears) over the work the tangent (n, size, size) at the step's start predicted, clipped to [least, 1]
-    (1 where the step did not strain the point).  Below 1 where the RVE softened more than its Eq. 5 tangent
-    says (sliding contacts, past the peak)."""
-    dim = np.shape(dH)[-1]
-    de = voigt.from_tensor(0.5 * (dH + np.swapaxes(dH, 1, 2))) * voigt.engineering(dim)
-    predicted = np.einsum("ni,nij,nj->n", de, tangent, de)
-    done = np.einsum("ni,ni->n", dstress, de)
-    ratio = np.divide(done, predicted, out=np.ones(len(de)), where=predicted > 0)
-    return np.clip(ratio, least, 1.0)
-
-
 MAX_INCREMENT = 0.5  # largest |dH| component of an iterate that is sent to the RVEs (else the iteration failed)
 
 
@@ -91,7 +77,6 @@ class MultiscaleSolver(Measures):
         self.drive_prev = None                    # and its prescribed increments
         self.du_prev2, self.drive_prev2 = None, None  # the converged increment before, for the extrapolation
         self.relaxation_prev = 1.0  # the last converged step's first Aitken factor (NewtonLoop.first_relaxation)
-        self.secant = None  # each Gauss point's tangent scaling (options.secant_scaling; None: 1)
         self.set_material(stress, tangent)
         self.stress_conv, self.tangent_conv = stress, tangent
         self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
@@ -126,8 +111,6 @@ class MultiscaleSolver(Measures):
 
         Tangents that lost their stiffness are floored at ``tangent_floor`` x the initial mean modulus
         (:func:`coupling.voigt.floored_tangent`): the Jacobian stays invertible, the residual unchanged."""
-        if self.secant is not None:
-            tangent = self.secant[:, None, None] * np.asarray(tangent)
         tangent = voigt.floored_tangent(tangent, self.options.tangent_floor * self.modulus)
         self.q.set(stress, tangent, dH)
 
@@ -263,9 +246,6 @@ class MultiscaleSolver(Measures):
         self.acc_dev = self.acc_dev + voigt.deviatoric_increment(self.q.gradient(self.du))
         self.timing["dem_steps_needed"] += self._last_steps
         self.set_micro(self.farm.commit())
-        if self.options.secant_scaling > 0:
-            self.secant = secant_factors(self.q.gradient(self.du), self._last[0] - self.stress_conv,
-                                         self.tangent_conv, self.options.secant_scaling)
         self.stress_conv, self.tangent_conv = self._last
         self.u.x.array[:] += self.du.x.array
         self.configuration.move(self.du)
