@@ -93,7 +93,7 @@ def micro_output(solver, specimen, out, acc_dev, last_step, states_of):
     comm.barrier()
     if comm.rank != 0:
         return
-    lines = ["role,cell,point,deviatoric_strain,void_ratio"]
+    lines, pairs = ["role,cell,point,deviatoric_strain,void_ratio"], []
     for role, (i, gp) in picks.items():
         lines.append(f"{role},{gp[0]},{gp[1]},{rows[i, 2]!r},{rows[i, 3]!r}")
         for step in sorted({1, last_step}):
@@ -103,8 +103,9 @@ def micro_output(solver, specimen, out, acc_dev, last_step, states_of):
             if state is None:  # e.g. a run resumed from an older version's checkpoint
                 print(f"  micro output: no state of Gauss point {gp} at step {step}; skipped", flush=True)
                 continue
-            yade_rve("micro", "--rve", state, "--out", os.path.join(out, "micro"),
-                     "--name", f"{role}_step{step}", log=os.path.join(out, "logs", "micro.log"))
+            pairs += ["--rve", state, "--name", f"{role}_step{step}"]
+    if pairs:  # one YADE process for all of them (its start-up is most of each one's cost)
+        yade_rve("micro", *pairs, "--out", os.path.join(out, "micro"), log=os.path.join(out, "logs", "micro.log"))
     atomic_write_text(os.path.join(out, "micro", "points.csv"), "\n".join(lines) + "\n")
     import shutil
     shutil.rmtree(os.path.dirname(states_of(out, 1)), ignore_errors=True)

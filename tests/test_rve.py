@@ -146,6 +146,17 @@ def test_micro_output_of_a_state(checks, tmp_path):
     vtk = {p.name.rsplit("-", 1)[0] for p in tmp_path.glob("*.vtk")}  # YADE numbers them: gp-spheres-00000000.vtk
     assert vtk == {"gp-spheres", "gp-intrs"} and (tmp_path / "gp_rose.png").stat().st_size > 1000
     assert "force_n" in next(tmp_path.glob("gp-intrs*.vtk")).read_text()
+    # several states in one YADE process (the run's micro output): each one's files as if made alone
+    both = tmp_path / "both"
+    out = run_py("-m", "yade_rve", "micro", "--rve", work / "committed.xml.bz2", "--name", "a",
+                 "--rve", work / "committed.xml.bz2", "--name", "b", "--out", both)
+    assert [json.loads(l)["name"] for l in out.strip().splitlines() if l.startswith("{")] == ["a", "b"]
+    for name in ("a", "b"):
+        assert (both / f"{name}_rose.csv").read_text() == (tmp_path / "gp_rose.csv").read_text()
+    bad = subprocess.run([PY, "-m", "yade_rve", "micro", "--rve", work / "committed.xml.bz2", "--rve",
+                          work / "committed.xml.bz2", "--name", "a", "--out", tmp_path / "bad"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--name: give one per --rve" in bad.stderr and not (tmp_path / "bad").exists()
 
 
 def test_biaxial_reference_peaks_and_dilates(tmp_path, small_rve):

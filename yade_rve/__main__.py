@@ -73,10 +73,11 @@ def parser():
                                         "state) that prepare writes; for a scene made elsewhere")
     su.add_argument("--rve", required=True, help="RVE state .xml.bz2")
     su.add_argument("--out", required=True, help="PATH.json")
-    mo = sub.add_parser("micro", help="force-chain VTK and contact-normal rose diagram of an RVE state")
-    mo.add_argument("--rve", required=True, help="RVE state .xml.bz2")
+    mo = sub.add_parser("micro", help="force-chain VTK and contact-normal rose diagram of RVE states (several "
+                                      "--rve/--name pairs: all in one YADE process)")
+    mo.add_argument("--rve", required=True, action="append", help="RVE state .xml.bz2 (repeatable)")
     mo.add_argument("--out", required=True, help="output folder")
-    mo.add_argument("--name", default="rve", help="file name prefix")
+    mo.add_argument("--name", action="append", help="file name prefix, one per --rve (default with one --rve: rve)")
     wk = sub.add_parser("worker", help="persistent RVE worker (speaks yade_rve.exchange on stdin/stdout)")
     from .exchange import TRIALS
     wk.add_argument("--trials", choices=TRIALS, default="fork",
@@ -162,7 +163,20 @@ def main(argv=None):
         return 0
     if args.cmd == "references":
         return run_references(args)
-    check_rve_file(args.rve, binary_ok=args.cmd == "micro")
+    if args.cmd == "micro":
+        names = args.name or (["rve"] if len(args.rve) == 1 else [])
+        if len(names) != len(args.rve):
+            return _bad(f"--name: give one per --rve ({len(args.rve)} states, {len(args.name or [])} names)")
+        if len(set(names)) != len(names):
+            return _bad(f"--name: the names must differ (each names its files), got {', '.join(names)}")
+        for path in args.rve:
+            check_rve_file(path, binary_ok=True)
+        os.makedirs(args.out, exist_ok=True)
+        from . import micro_output
+        for path, name in zip(args.rve, names):
+            print(json.dumps(dict(name=name, **micro_output.write_micro(path, args.out, name))), flush=True)
+        return 0
+    check_rve_file(args.rve)
     if args.cmd == "summary":
         from . import homogenise
         from .deformation import settle_cell_rate
@@ -173,10 +187,6 @@ def main(argv=None):
         atomic_write_text(args.out, json.dumps(homogenise.summary(), indent=1))
         return 0
     os.makedirs(args.out, exist_ok=True)
-    if args.cmd == "micro":
-        from . import micro_output
-        print(json.dumps(micro_output.write_micro(args.rve, args.out, args.name)))
-        return 0
     if not os.access(args.out, os.W_OK):
         sys.exit(f"error: --out {args.out}: not writable")
     from . import reference
