@@ -58,10 +58,7 @@ def run_biaxial_with_reference(args, title):
     from .run import run
     spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
                            strain_per_step=args.strain_per_step)
-    rows = run(spec, args, title)
-    if not args.no_reference:
-        against_reference(args, title=title)
-    return rows
+    return run(spec, args, title, alongside=None if args.no_reference else lambda: against_reference(args, title=title))
 
 
 def deviations(ms, ref):

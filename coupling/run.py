@@ -48,8 +48,11 @@ def retuned_config(out, step, retuned):
     atomic_write_text(path, json.dumps(config, indent=1, default=str))
 
 
-def run(specimen, args, title):
-    """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows."""
+def run(specimen, args, title, alongside=None):
+    """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows.
+
+    ``alongside``: a callable (the demo's pure-DEM comparison, on every rank) run once the run's outputs are
+    written, while rank 0 renders the pictures: both take one core, which the RVE workers have left."""
     from . import checkpoint, memory
     from .rve_files import rve_of
     from yade_rve.exchange import MICRO_KEYS
@@ -231,10 +234,38 @@ def run(specimen, args, title):
     if args.backend != "elastic" and args.micro:
         micro_output(solver, specimen, out, acc_dev, k, micro_states)
     solver.close()
+    render = None
     if comm.rank == 0 and args.micro and getattr(args, "render", True):
-        pictures(out, log)
+        render = Background(pictures, out, log)
+    try:
+        if alongside is not None:
+            alongside()
+    finally:
+        if render is not None:
+            render.join()
     log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
     return rows
+
+
+class Background:
+    """``fn(*args)`` in a thread; :meth:`join` waits for it and raises what it raised."""
+
+    def __init__(self, fn, *args):
+        import threading
+        self._error = None
+
+        def target():
+            try:
+                fn(*args)
+            except BaseException as e:  # re-raised in the caller's thread by join()
+                self._error = e
+        self._thread = threading.Thread(target=target, daemon=True)
+        self._thread.start()
+
+    def join(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
 
 
 def initial_micro(rves, gps, seed):

@@ -106,7 +106,5 @@ def run_triaxial_with_reference(args, title, rough):
     element = {"H8": ("CG", 1), "H20": ("S", 2)}[getattr(args, "element", "H8")]
     spec = TriaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], nz=args.mesh[2], pressure=args.pressure,
                             strain_per_step=args.strain_per_step, rough=rough, element=element)
-    rows = run(spec, args, title)
-    if not args.no_reference:
-        against_reference(args, title=title, test="triaxial")
-    return rows
+    return run(spec, args, title,
+               alongside=None if args.no_reference else lambda: against_reference(args, title=title, test="triaxial"))

@@ -53,9 +53,7 @@ def main(argv=None):
         spec.mesh(MPI.COMM_WORLD)  # made or read, and checked, before any YADE process starts
     except MeshError as e:
         options.bad_option("--mesh-file" if args.mesh_file else "--mesh-size", str(e))
-    run.run(spec, args, "strip footing")
-    if not args.no_reference:
-        footing_report(args, spec)
+    run.run(spec, args, "strip footing", alongside=None if args.no_reference else lambda: footing_report(args, spec))
 
 
 if __name__ == "__main__":

@@ -55,16 +55,11 @@ def main(argv=None):
         os.makedirs(os.path.join(top, "logs"), exist_ok=True)
     comm.barrier()
     runs = {}
-    for mode in modes:
-        sub = copy.copy(args)
-        sub.mode = mode
-        if args.mode == "both":
-            sub.out = os.path.join(top, mode)
-        spec = RetainingWallSpecimen(nx=args.mesh[0], ny=args.mesh[1], surcharge=args.pressure,
-                                     wall_per_step=args.wall_per_step, mode=mode)
-        run.run(spec, sub, f"retaining wall, {mode}")
-        runs[mode] = os.path.join(sub.out, "response.csv")
-    if comm.rank == 0 and not args.no_reference:
+
+    def report():
+        """The earth pressures against Rankine's for the RVE's own friction angles (after the last run)."""
+        if comm.rank != 0 or args.no_reference:
+            return
         from yade_rve.files import read_csv
         from coupling.strength import rve_friction_angles
         phi_peak, phi_last = rve_friction_angles(args)
@@ -75,6 +70,16 @@ def main(argv=None):
               f"{result['rankine_last']['Kp']:.2f}; " + "; ".join(
                   f"{m}: K from {result[m]['K_min']:.3f} to {result[m]['K_max']:.3f}, last {result[m]['K_last']:.3f}"
                   for m in runs))
+
+    for mode in modes:
+        sub = copy.copy(args)
+        sub.mode = mode
+        if args.mode == "both":
+            sub.out = os.path.join(top, mode)
+        spec = RetainingWallSpecimen(nx=args.mesh[0], ny=args.mesh[1], surcharge=args.pressure,
+                                     wall_per_step=args.wall_per_step, mode=mode)
+        runs[mode] = os.path.join(sub.out, "response.csv")  # written by its run, before ``alongside``
+        run.run(spec, sub, f"retaining wall, {mode}", alongside=report if mode == modes[-1] else None)
 
 
 if __name__ == "__main__":

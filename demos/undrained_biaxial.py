@@ -65,9 +65,8 @@ def main(argv=None):
     spec = SaturatedBiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure, fluid=fluid_of(args))
     spec.strain_per_step = args.axial_rate * args.time_step / spec.height
     title = "saturated biaxial test, " + ("drained at " + ", ".join(args.drained) if args.drained else "undrained")
-    run.run(spec, args, title)
-    if not args.no_reference:
-        against_undrained_reference(args, spec, title)
+    run.run(spec, args, title,
+            alongside=None if args.no_reference else lambda: against_undrained_reference(args, spec, title))
 
 
 if __name__ == "__main__":
