@@ -17,6 +17,7 @@ Usage: scripts/py benchmarks/quick_defaults.py [DEMO ...]   (about 15 min for al
 import glob
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -31,16 +32,22 @@ FIRST_QUOTED = {"biaxial": (27, "f127a92"), "footing": (232, "c777aec"), "retain
                 "triaxial": (97, "bb8f015"), "undrained_biaxial": (314, "35e0a46")}
 
 
+RUN_HEADER = re.compile(r"^.+: .+ elements, .+ RVEs, backend ")  # "biaxial compression: 2 x 4 elements, ..."
+
+
 def result_lines(log):
-    """The lines a demo prints after its run(s) ended: those after each "done in" line, without the
-    progress (indented) lines, the "done in" lines themselves and the form compiler's log (a cold JIT cache,
-    e.g. the retaining wall's second run)."""
-    out, after = [], False
+    """The lines a demo prints about its results (the comparison with pure DEM, the bearing pressure, the earth
+    pressures...): the unindented lines after its first converged load step, without the "done in" lines, the
+    header of a second run (the retaining wall's passive one) and the form compiler's log (a cold JIT cache).
+    (The comparison runs while the pictures render, so it may come before its run's "done in".)"""
+    out, started = [], False
     for line in log.splitlines():
-        if line.startswith("done in"):
-            after = True
+        if re.match(r"\s+step \d+ converged", line):
+            started = True
             continue
-        if after and line.strip() and not line.startswith((" ", "INFO:", "WARNING:")):
+        if not started or not line.strip() or line.startswith((" ", "INFO:", "WARNING:", "done in")):
+            continue
+        if not RUN_HEADER.match(line):
             out.append(line.strip())
     return out
 

@@ -525,6 +525,24 @@ def test_a_steady_step_starts_relaxed_by_the_step_befores_first_aitken_factor():
     assert evaluations(2.0, senses=(1.0, -1.0))[0] == [2, 2]   # a reversal: not steady, unrelaxed
 
 
+def test_background_work_overlaps_and_its_failure_reaches_the_caller():
+    """run()'s pictures render in a Background thread while the pure-DEM comparison runs: the two overlap, and
+    a failure in the thread is raised by join() in the caller, not lost."""
+    import threading
+    from coupling.run import Background
+    caller_went_on, seen = threading.Event(), []
+    # the job waits for the caller to go on past Background(): run in place, it would time out instead
+    job = Background(lambda: seen.append(caller_went_on.wait(timeout=30)))
+    caller_went_on.set()
+    job.join()
+    assert seen == [True]
+
+    def fails():
+        raise OSError("no display")
+    with pytest.raises(OSError, match="no display"):
+        Background(fails).join()
+
+
 def test_rve_field_assignment_depends_on_the_gauss_point_alone():
     """The packing of a Gauss point is drawn from (field seed, cell, point): the same for any partition or
     order of the Gauss points, spread over all packings, and another field seed gives another field."""
