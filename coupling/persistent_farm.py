@@ -18,7 +18,7 @@ import numpy as np
 from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS, TRIALS
 
-from .farms import MAX_FAILURES, FarmError, gp_key
+from .farms import MAX_FAILURES, FarmError, finite, gp_key
 from .processes import Worker
 
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
@@ -107,14 +107,10 @@ class WorkerPool:
     @staticmethod
     def _non_finite(result):
         """The first Gauss point of a worker's answer {gp: (stress, tangent, info)} whose stress or tangent is
-        not finite, else None (checked on the stacked arrays: one numpy call, not two per Gauss point)."""
-        if not result:
+        not finite, else None (all of them checked at once, one by one only when some is not)."""
+        if finite([s for s, _, _ in result.values()], [t for _, t, _ in result.values()]):
             return None
-        gps = list(result)
-        ok = [np.isfinite(np.array([result[k][i] for k in gps], dtype=float)).reshape(len(gps), -1).all(axis=1)
-              for i in (0, 1)]
-        bad = np.flatnonzero(~(ok[0] & ok[1]))
-        return gps[bad[0]] if len(bad) else None
+        return next(gp for gp, (stress, tangent, _) in result.items() if not finite(stress, tangent))
 
     def _recover(self, w, why, gp, kind):
         """Count the failure against its Gauss point, then restart worker w from saved states + replay."""

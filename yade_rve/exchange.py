@@ -74,7 +74,7 @@ def dem_steps_for(dH, strain_per_step, least=2):
     """DEM steps of the deformation by the increment ``dH``: no strain component grows faster than
     ``strain_per_step`` per step, at least ``least`` (2 for an evaluation, which runs one more: YADE's lag,
     yade_rve.deformation; 1 for a continued evaluation's tail, whose lag step runs at the branch's rate)."""
-    return max(int(np.ceil(np.max(np.abs(dH)) / strain_per_step - 1e-9)), least)
+    return int(_steps_for_strain(np.max(np.abs(dH)), strain_per_step, least))
 
 
 def dem_steps_each(dH, strain_per_step, least=2):
@@ -83,8 +83,12 @@ def dem_steps_each(dH, strain_per_step, least=2):
     dH = np.asarray(dH, dtype=float)
     if dH.size == 0:
         return np.zeros(len(dH), dtype=int)
-    size = np.abs(dH).reshape(len(dH), -1).max(axis=1)
-    return np.maximum(np.ceil(size / strain_per_step - 1e-9).astype(int), least)
+    return _steps_for_strain(np.abs(dH).reshape(len(dH), -1).max(axis=1), strain_per_step, least).astype(int)
+
+
+def _steps_for_strain(size, strain_per_step, least):
+    """DEM steps (float, scalar or array like ``size``) for a largest strain component ``size``."""
+    return np.maximum(np.ceil(size / strain_per_step - 1e-9), least)
 
 
 def request(cmd, **fields):
