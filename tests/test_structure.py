@@ -57,3 +57,18 @@ def test_wrapper_uses_debian_python_whatever_is_first_on_path(tmp_path):
     p = subprocess.run([str(ROOT / "scripts" / "py"), "-c", "import dolfinx, sys; print(sys.executable)"],
                        capture_output=True, text=True, env=env)
     assert p.returncode == 0 and p.stdout.strip() == PY
+
+
+def test_a_demo_run_by_a_python_without_debians_packages_runs_again_under_debians():
+    """``python3 demos/...`` under an interpreter that sees none of Debian's packages (a pyenv python3 first on
+    PATH; here Debian's own with -S, no site-packages) is run again by scripts/py with the same arguments; a
+    second failure gets an error that names the fix, before any work."""
+    env = {k: v for k, v in ENV.items() if k not in ("FEMXDEM_RERUN", "PYTHONPATH")}
+    cmd = [PY, "-S", str(ROOT / "demos" / "biaxial.py"), "--help"]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert "usage: biaxial.py" in p.stdout and "--paper" in p.stdout  # only Debian's Python gets that far
+    assert "running this command again" in p.stderr
+    p = subprocess.run(cmd, capture_output=True, text=True, env=dict(env, FEMXDEM_RERUN="1"), cwd=ROOT)
+    assert p.returncode != 0 and "usage" not in p.stdout
+    assert "dolfinx is not importable" in p.stderr and "scripts/setup.sh" in p.stderr
