@@ -18,6 +18,10 @@ yardstick itself:
   evaluations that restart the RVEs once the increment has moved 10 % (15 %) from its branch (the default: 25 %);
 * the default with ``--utol 1e-2`` at the three DEM rates, to 2 %: converged further.
 
+``--report`` also measures each run's distance from the converged curve with the lateral stress taken as the
+prescribed pressure instead of the right side's resultant force (paper_realisations_lateral.csv): is the bias
+before the peak the iterate's unbalanced force in the measured lateral stress?
+
 Each run's q/p RMS to 2 % against every other run goes to paper_realisations.csv, the committed runs at 3e-5
 (paper_scale_default.csv, paper_scale_restarts.csv, paper_scale_default_2_ranks.csv) included.
 
@@ -169,7 +173,41 @@ def report():
     if base:
         earlier = next(r for r in table if r["run"] == EARLIER)
         print(f"{EARLIER}: {100 * earlier[f'to {base}']:.2f} % from the {base}")
+        lateral_measure(runs, base, groups)
     chart(runs, table, base)
+
+
+PRESSURE = 1e5  # Pa, the paper scale's confining pressure (demos/biaxial.py's default)
+
+
+def with_prescribed_lateral(c):
+    """The columns ``c`` with q and p recomputed from the prescribed lateral stress (-PRESSURE, the side
+    pressure acts on the current configuration) instead of the right side's resultant force, which carries
+    the iterate's unbalanced force; the axial stress stays the top platen's resultant (sxx = q/2 - p,
+    syy = -p - q/2: tension positive, syy the more compressive)."""
+    syy = -c["p"] - c["q"] / 2
+    d = dict(c)
+    d["p"], d["q"] = (PRESSURE - syy) / 2, np.abs(-PRESSURE - syy)
+    return d
+
+
+def lateral_measure(runs, base, groups):
+    """Is the runs' bias before the peak the unbalanced force in the measured lateral stress?  Each run's q/p
+    RMS to 2 % from ``base`` with both measures, on both sides (paper_realisations_lateral.csv, printed per
+    group of ``groups``)."""
+    ref = with_prescribed_lateral(runs[base][2])
+    rows = []
+    for n, (method, rate, c) in runs.items():
+        if n == base:
+            continue
+        rows.append(dict(run=n, method=method, dem_rate=rate, resultant=qp_error(c, runs[base][2], LIMIT),
+                         prescribed=qp_error(with_prescribed_lateral(c), ref, LIMIT)))
+    write_rows("paper_realisations_lateral.csv", rows)
+    for g in [*groups, "earlier"]:
+        rs = [r for r in rows if group(r["run"], r["method"]) == g]
+        if rs:
+            print(f"{g}: from the {base} with the measured lateral stress {100 * np.mean([r['resultant'] for r in rs]):.2f} %, "
+                  f"with the prescribed one {100 * np.mean([r['prescribed'] for r in rs]):.2f} % (mean of {len(rs)})")
 
 
 def chart(runs, table, base):
