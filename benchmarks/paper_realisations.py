@@ -206,8 +206,9 @@ def lateral_measure(runs, base, groups):
     for g in [*groups, "earlier"]:
         rs = [r for r in rows if group(r["run"], r["method"]) == g]
         if rs:
-            print(f"{g}: from the {base} with the measured lateral stress {100 * np.mean([r['resultant'] for r in rs]):.2f} %, "
-                  f"with the prescribed one {100 * np.mean([r['prescribed'] for r in rs]):.2f} % (mean of {len(rs)})")
+            measured, prescribed = (100 * np.mean([r[k] for r in rs]) for k in ("resultant", "prescribed"))
+            print(f"{g}: from the {base} with the measured lateral stress {measured:.2f} %, with the prescribed "
+                  f"one {prescribed:.2f} % (mean of {len(rs)})")
 
 
 def chart(runs, table, base):

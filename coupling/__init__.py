@@ -41,6 +41,7 @@ def _under_debian_python():
 
 
 _under_debian_python()
+
 # hwloc's OpenGL plugin (loaded by Open MPI's start-up) connects to every X display :0, :1, ... it finds; an
 # X server that stops meanwhile (a render's Xvfb, here or in a run beside it) kills the process ("X connection
 # to :1 broken").  The topology does not need it.
