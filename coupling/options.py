@@ -262,7 +262,9 @@ def _check(args):
         ranks = json.load(open(os.path.join(checkpoint.completed(out)[-1][1], "run.json")))["ranks"]
         if ranks != MPI.COMM_WORLD.size:
             bad("--resume", f"the checkpoint was written by {ranks} MPI rank(s), not {MPI.COMM_WORLD.size}")
-    elif os.path.exists(out) and os.listdir(out) and not args.overwrite:
+    elif os.path.exists(out) and not os.path.isdir(out):
+        bad("--out", f"{out} exists and is not a folder")
+    elif os.path.isdir(out) and os.listdir(out) and not args.overwrite:
         bad("--out", f"{out} exists and is not empty; use --overwrite to replace it (or --resume)")
     parent = os.path.dirname(out)
     if not os.path.isdir(parent) or not os.access(parent, os.W_OK):

@@ -19,6 +19,18 @@ from . import voigt
 from .xdmf import FieldSeries
 
 
+def emptied(folder):
+    """Remove everything inside ``folder`` but keep the folder itself (``--overwrite``): it may be a mount point,
+    such as the Docker image's /work/out volume, which cannot be removed (EBUSY), or a folder whose owner and
+    permissions the user set up.  Symbolic links are removed, never followed."""
+    import shutil
+    for entry in os.scandir(folder):
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path)
+        else:
+            os.unlink(entry.path)
+
+
 def versions():
     import dolfinx
     v = dict(python=sys.version.split()[0], dolfinx=dolfinx.__version__, numpy=np.__version__,

@@ -8,7 +8,6 @@ the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupl
 """
 import json
 import os
-import shutil
 import sys
 import time
 
@@ -20,7 +19,7 @@ from yade_rve.files import atomic_write_text
 from .farms import FarmError, make_farm
 from .newton import NewtonOptions, NonConvergence, continue_after
 from .options import TOLERANCES, flags
-from .outputs import FieldWriter, cell_fields, micro_output, versions, write_response
+from .outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
 from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
 
@@ -60,8 +59,8 @@ def run(specimen, args, title, alongside=None):
     out = os.path.abspath(args.out)
     resume = checkpoint.completed(out)[-1] if args.resume else None
     if comm.rank == 0:
-        if os.path.exists(out) and args.overwrite and not resume:
-            shutil.rmtree(out)
+        if os.path.isdir(out) and args.overwrite and not resume:
+            emptied(out)
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
     log = print if comm.rank == 0 else (lambda *a, **k: None)

@@ -297,6 +297,45 @@ def test_existing_output_is_not_overwritten(tmp_path):
     assert (out / "response.csv").read_text() == "precious\n"
 
 
+def test_output_path_that_is_a_file_exits_2_and_keeps_it(tmp_path):
+    out = tmp_path / "o"
+    out.write_text("precious\n")
+    p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(out), "--overwrite"],
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2 and "--out" in p.stderr and "not a folder" in p.stderr
+    assert out.read_text() == "precious\n"
+
+
+def test_overwrite_empties_the_output_folder_and_keeps_it(tmp_path, cache):
+    """--overwrite empties the output folder and keeps the folder itself.  The Docker image's command writes to
+    its /work/out volume, a mount point, which cannot be removed: removing the folder (as --overwrite did)
+    made the image's main job fail with EBUSY before step 1.  Here the folder is a bind mount where mounting
+    is permitted (root), else a plain folder whose inode must survive; a link inside it is removed, not
+    followed."""
+    out, volume, outside = tmp_path / "out", tmp_path / "volume", tmp_path / "outside"
+    for d in (out, volume, outside):
+        d.mkdir()
+    (outside / "keep.txt").write_text("keep\n")
+    mounted = subprocess.run(["mount", "--bind", str(volume), str(out)], capture_output=True).returncode == 0
+    try:
+        (out / "old.txt").write_text("old\n")
+        (out / "old").mkdir()
+        (out / "old" / "f.txt").write_text("x\n")
+        (out / "link").symlink_to(outside)
+        inode = os.stat(out).st_ino
+        demo("single_element.py", out, "--particles", "60", "--steps", "1", "--no-reference", "--no-micro",
+             "--no-render")
+        assert os.stat(out).st_ino == inode
+        if mounted:  # (os.path.ismount cannot see a bind mount within one file system)
+            assert str(out) in [l.split()[4] for l in open("/proc/self/mountinfo")]
+        assert not any(os.path.lexists(out / n) for n in ("old.txt", "old", "link"))
+        assert (outside / "keep.txt").read_text() == "keep\n"
+        assert len(read_csv(out / "response.csv")["step"]) == 2  # the new run: step 0 and step 1
+    finally:
+        if mounted:
+            subprocess.run(["umount", str(out)], check=True)
+
+
 def test_ranks_checking_options_late_still_start(tmp_path):
     """Rank 0 fills --out while rank 1 still checks the options: both start (one verdict for all)."""
     p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY,
