@@ -267,7 +267,10 @@ def _check(args):
     elif os.path.isdir(out) and os.listdir(out) and not args.overwrite:
         bad("--out", f"{out} exists and is not empty; use --overwrite to replace it (or --resume)")
     parent = os.path.dirname(out)
-    if not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+    if os.path.isdir(out):  # (a Docker volume's own folder may be writable where its parent is not)
+        if not os.access(out, os.W_OK | os.X_OK):
+            bad("--out", f"folder {out} is not writable")
+    elif not os.path.isdir(parent) or not os.access(parent, os.W_OK):
         bad("--out", f"folder {parent} is missing or not writable")
     if args.workers is None:
         args.workers = max(1, (os.cpu_count() or 1) // MPI.COMM_WORLD.size)

@@ -15,9 +15,21 @@ from .farms import ROOT, worker_env
 
 
 def cache_dir():
-    """Folder of prepared RVEs ($FEMXDEM_CACHE, default ~/.cache/femxdem)."""
-    d = os.environ.get("FEMXDEM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "femxdem")
-    os.makedirs(d, exist_ok=True)
+    """Folder of prepared RVEs ($FEMXDEM_CACHE, default ~/.cache/femxdem).
+
+    Where the home folder cannot hold it (a container run as a user with no home, such as ``docker run -u``),
+    the default falls back to femxdem-cache-<uid> in the temporary folder; a $FEMXDEM_CACHE that cannot be
+    made is an error that names it."""
+    given = os.environ.get("FEMXDEM_CACHE")
+    d = given or os.path.join(os.path.expanduser("~"), ".cache", "femxdem")
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError as e:
+        if given:
+            raise RuntimeError(f"FEMXDEM_CACHE={given}: cannot make the folder of prepared RVEs there ({e})") from e
+        import tempfile
+        d = os.path.join(tempfile.gettempdir(), f"femxdem-cache-{os.getuid()}")
+        os.makedirs(d, exist_ok=True)
     return d
 
 

@@ -336,6 +336,47 @@ def test_overwrite_empties_the_output_folder_and_keeps_it(tmp_path, cache):
             subprocess.run(["umount", str(out)], check=True)
 
 
+def test_a_writable_output_folder_in_a_read_only_parent_is_used(tmp_path, cache):
+    """The Docker image run as the user (``docker run -u UID:GID``): the /work/out volume is writable, its parent
+    /work is not.  The run needs only the output folder itself (the check asked for a writable parent and
+    exited 2).  Here: a read-only bind mount as the parent, a writable folder bound onto the output folder
+    inside it (skipped where mounting is not permitted)."""
+    parent, writable = tmp_path / "parent", tmp_path / "writable"
+    out = parent / "out"
+    out.mkdir(parents=True)
+    writable.mkdir()
+    mounts = []
+    try:
+        for cmd in (["mount", "--bind", str(parent), str(parent)],
+                    ["mount", "-o", "remount,bind,ro", str(parent)],
+                    ["mount", "--bind", str(writable), str(out)]):
+            if subprocess.run(cmd, capture_output=True).returncode != 0:
+                pytest.skip(f"{' '.join(cmd)} is not permitted here")
+            if cmd[1] == "--bind":
+                mounts.append(cmd[-1])
+        assert not os.access(parent, os.W_OK) and os.access(out, os.W_OK)
+        demo("single_element.py", out, "--particles", "60", "--steps", "1", "--no-reference", "--no-micro",
+             "--no-render")
+        assert len(read_csv(writable / "response.csv")["step"]) == 2
+    finally:
+        for m in reversed(mounts):
+            subprocess.run(["umount", m], check=True)
+
+
+def test_the_rve_cache_falls_back_to_the_temporary_folder_without_a_writable_home(monkeypatch):
+    """``docker run -u`` gives a user with no home folder: the prepared RVEs go to the temporary folder instead;
+    a $FEMXDEM_CACHE that cannot be made is an error naming it."""
+    import tempfile
+    from coupling.rve_files import cache_dir
+    monkeypatch.delenv("FEMXDEM_CACHE", raising=False)
+    monkeypatch.setenv("HOME", "/proc/femxdem-home")  # (not writable, even by root)
+    d = cache_dir()
+    assert d == os.path.join(tempfile.gettempdir(), f"femxdem-cache-{os.getuid()}") and os.path.isdir(d)
+    monkeypatch.setenv("FEMXDEM_CACHE", "/proc/femxdem-cache")
+    with pytest.raises(RuntimeError, match="FEMXDEM_CACHE=/proc/femxdem-cache"):
+        cache_dir()
+
+
 def test_ranks_checking_options_late_still_start(tmp_path):
     """Rank 0 fills --out while rank 1 still checks the options: both start (one verdict for all)."""
     p = subprocess.run([shutil_which("mpirun"), "-n", "2", "--oversubscribe", PY,
