@@ -363,9 +363,10 @@ def test_a_writable_output_folder_in_a_read_only_parent_is_used(tmp_path, cache)
             subprocess.run(["umount", m], check=True)
 
 
-def test_the_rve_cache_falls_back_to_the_temporary_folder_without_a_writable_home(monkeypatch):
-    """``docker run -u`` gives a user with no home folder: the prepared RVEs go to the temporary folder instead;
-    a $FEMXDEM_CACHE that cannot be made is an error naming it."""
+def test_the_rve_cache_falls_back_to_the_temporary_folder_without_a_writable_home(monkeypatch, tmp_path):
+    """``docker run -u`` gives a user with no home folder: the prepared RVEs go to the temporary folder instead,
+    into a folder of the user's alone (one that others can write, as a planted one, is an error); a
+    $FEMXDEM_CACHE that cannot be made is an error naming it."""
     import tempfile
     from coupling.rve_files import cache_dir
     monkeypatch.delenv("FEMXDEM_CACHE", raising=False)
@@ -374,6 +375,13 @@ def test_the_rve_cache_falls_back_to_the_temporary_folder_without_a_writable_hom
     assert d == os.path.join(tempfile.gettempdir(), f"femxdem-cache-{os.getuid()}") and os.path.isdir(d)
     monkeypatch.setenv("FEMXDEM_CACHE", "/proc/femxdem-cache")
     with pytest.raises(RuntimeError, match="FEMXDEM_CACHE=/proc/femxdem-cache"):
+        cache_dir()
+    monkeypatch.delenv("FEMXDEM_CACHE")
+    monkeypatch.setattr(tempfile, "gettempdir", lambda: str(tmp_path))
+    planted = tmp_path / f"femxdem-cache-{os.getuid()}"
+    planted.mkdir(mode=0o777)
+    planted.chmod(0o777)  # as another user could plant it in a shared /tmp
+    with pytest.raises(RuntimeError, match="not a folder of this user's alone"):
         cache_dir()
 
 
