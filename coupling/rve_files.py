@@ -27,11 +27,12 @@ def cache_dir():
     except OSError as e:
         if given:
             raise RuntimeError(f"FEMXDEM_CACHE={given}: cannot make the folder of prepared RVEs there ({e})") from e
+        import stat
         import tempfile
         d = os.path.join(tempfile.gettempdir(), f"femxdem-cache-{os.getuid()}")
         os.makedirs(d, mode=0o700, exist_ok=True)
         st = os.lstat(d)  # a shared temporary folder: the cache must be this user's own, not a planted one
-        if not os.path.isdir(d) or os.path.islink(d) or st.st_uid != os.getuid() or st.st_mode & 0o022:
+        if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o022:  # (a link: not a dir)
             raise RuntimeError(f"{d} (the RVE cache without a writable home folder) is not a folder of this user's "
                                "alone: set FEMXDEM_CACHE to one")
     return d
