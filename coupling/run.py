@@ -16,6 +16,7 @@ from mpi4py import MPI
 
 from yade_rve.files import atomic_write_text
 
+from .cpu_time import cpu_counters, cpu_shares
 from .farms import FarmError, make_farm
 from .newton import NewtonOptions, NonConvergence, continue_after
 from .options import TOLERANCES, flags
@@ -36,6 +37,13 @@ def failure_advice(out, k, saved, done, off):
         return "\nthe first step failed: nothing to resume; run again with looser tolerances"
     return ("\nno checkpoint to resume from (--checkpoint-every 0)" if off else
             f"\nno checkpoint to resume from (step {k} was {done:.3g} done when it failed)")
+
+
+def stolen(before, least=0.02):
+    """The progress line's note of the CPU time the host took from this machine (steal, see
+    :mod:`coupling.cpu_time`) since the reading ``before``: "" below ``least`` of it or where not measured."""
+    steal = cpu_shares(before, cpu_counters()).get("steal", 0.0)
+    return f" ({100 * steal:.0f} % of the CPU time taken by the host)" if steal >= least else ""
 
 
 def retuned_config(out, step, retuned):
@@ -99,7 +107,7 @@ def run(specimen, args, title, alongside=None):
                   for k, (old, new) in getattr(args, "retuned", {}).items()))
     if resume and comm.rank == 0 and getattr(args, "retuned", None):
         retuned_config(out, resume[0], args.retuned)
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), cpu_counters()
     solver_class, solver_options = getattr(specimen, "solver", (MultiscaleSolver, {}))
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
@@ -170,7 +178,7 @@ def run(specimen, args, title, alongside=None):
         start = specimen.progress(first, args.steps)
         while not specimen.finished(k, args.steps):
             k += 1
-            t0 = time.perf_counter()
+            t0, cpu0 = time.perf_counter(), cpu_counters()
             log(f"  load step {k}" + (f"/{args.steps}" if specimen.fixed_steps else ""))
             fraction, check = specimen.control(solver)
             rep = solver.step(fraction, check)
@@ -199,8 +207,8 @@ def run(specimen, args, title, alongside=None):
             left = elapsed / max(done - start, 1e-9) * (1 - done)
             log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}"
                 + (" at its floor" if np.isfinite(rep.floor) else "") + ", "
-                f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s; "
-                f"{specimen.summary(row)}; about {left:.0f} s left", flush=True)
+                f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s"
+                f"{stolen(cpu0)}; {specimen.summary(row)}; about {left:.0f} s left", flush=True)
     except (NonConvergence, FarmError) as e:
         advice = ""
         if isinstance(e, NonConvergence):
@@ -220,8 +228,9 @@ def run(specimen, args, title, alongside=None):
     fields.close()
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
                   checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=k - first,
-                  **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()})
-    # summed over the ranks; the rest: the slowest rank's
+                  **solver.timing, **{f"farm_{k}": v for k, v in solver.farm.timing.items()},
+                  **{f"cpu_{k}_share": v for k, v in cpu_shares(cpu_start, cpu_counters()).items()})
+    # summed over the ranks; the rest: the slowest rank's (the cpu_*_share: the largest of the ranks' machines')
     summed = ("farm_dem_seconds", "farm_stepping_seconds", "farm_restore_seconds", "farm_workers")
     timing = {k: comm.allreduce(v, op=MPI.SUM if k in summed else MPI.MAX) for k, v in timing.items()}
     work = np.array([r.get("dem_work", np.nan) for r in rows[1:]], dtype=float)

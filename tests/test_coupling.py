@@ -148,6 +148,8 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert abs(timing["dem_steps_needed"] - needed) <= 12, (timing["dem_steps_needed"], needed)
     assert np.all(r["dem_work"][1:] >= 1) and np.all(r["dem_work"][1:] <= 2 * r["iterations"][1:])
     assert timing["dem_work_mean"] == pytest.approx(timing["dem_steps"] / timing["dem_steps_needed"])
+    # the machine's CPU time over the run, split (coupling.cpu_time)
+    assert sum(timing[f"cpu_{k}_share"] for k in ("user", "system", "idle", "steal")) == pytest.approx(1)
     assert "DEM work" in log
     cfg = json.load(open(out / "config.json"))
     assert cfg["versions"]["dolfinx"] == "0.5.2" and cfg["options"]["particles"] == 60
@@ -720,3 +722,34 @@ def test_the_predictor_extrapolates_only_along_a_steady_drive():
     assert weights(0.5, [-1e-3, 0.0], [-1e-3, 1e-3], [-1e-3, 0.0]) == (0.5, 0.0)  # the last step another way
     assert weights(0.5, [-1e-3, 0.0], [-1e-3, 0.0], None) == (1.0, 0.0)    # the first steps: one increment
     assert weights(0.5, [], [], []) == (0.0, 0.0)                          # nothing prescribed: no predictor
+
+
+def test_cpu_shares_of_the_machine_from_proc_stat_lines(tmp_path):
+    """coupling.cpu_time reads Linux's /proc/stat "cpu" line and splits the time between two readings."""
+    from coupling.cpu_time import cpu_counters, cpu_shares
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  100 0 50 800 0 0 0 50 0 0\ncpu0 50 0 25 400 0 0 0 25 0 0\n")
+    before = cpu_counters(str(stat))
+    assert before == dict(user=100, nice=0, system=50, idle=800, iowait=0, irq=0, softirq=0, steal=50)
+    stat.write_text("cpu  280 20 140 1390 10 5 5 150 0 0\n")  # +200 user, +100 kernel, +600 idle, +100 steal
+    shares = cpu_shares(before, cpu_counters(str(stat)))
+    assert shares == pytest.approx(dict(user=0.2, system=0.1, idle=0.6, steal=0.1))
+    assert cpu_shares(before, before) == {} and cpu_shares(None, before) == {}
+    stat.write_text("intr 1 2 3\n")
+    assert cpu_counters(str(stat)) is None and cpu_counters(str(tmp_path / "missing")) is None
+
+
+def test_cpu_counters_count_a_busy_core():
+    """The real /proc/stat: half a second of this process's busy loop shows as at least a quarter second of
+    user and kernel time of the machine (the rest of the machine only adds to it; steal could take some)."""
+    import time
+    from coupling.cpu_time import cpu_counters
+    before = cpu_counters()
+    if before is None:
+        pytest.skip("no /proc/stat: not Linux")
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < 0.5:
+        pass
+    after = cpu_counters()
+    busy = sum(after[k] - before[k] for k in ("user", "nice", "system", "irq", "softirq"))
+    assert busy / os.sysconf("SC_CLK_TCK") >= 0.25, (before, after)
