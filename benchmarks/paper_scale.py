@@ -12,7 +12,8 @@ default before this change); ``default 2 ranks`` (under ``mpirun -n 2``), ``bran
 Aitken factor).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
-up to 2 % axial strain and to the end, go to paper_scale_runs.csv; the curves of all of them and each
+up to 2 % axial strain and to the end, and how fast the machine ran it (microseconds per DEM step, the shares
+of its CPU time: user, kernel, idle, taken by the host) go to paper_scale_runs.csv; the curves of all of them and each
 run's last accumulated deviatoric strain (the band, cell values in paper_scale_<variant>_band.csv) to
 paper_scale_runs.png.  The runs' response.csv are kept as paper_scale_<variant>.csv.
 
@@ -51,6 +52,16 @@ def result_stem(variant):
     return variant.replace(" ", "_")
 
 
+def machine(timing):
+    """How fast the machine ran the run (timing.json): the workers' seconds inside O.step() per DEM step of
+    one RVE (us), and the shares of the machine's CPU time spent in user code, the kernel, idle and taken by
+    the host (coupling.cpu_time; absent from runs made before it was recorded)."""
+    out = dict(us_per_dem_step=1e6 * timing["farm_stepping_seconds"] / timing["dem_steps"])
+    out.update({k: timing[k] for k in ("cpu_user_share", "cpu_system_share", "cpu_idle_share", "cpu_steal_share")
+                if k in timing})
+    return out
+
+
 def columns(rows):
     return {k: np.array([r[k] for r in rows], dtype=float) for k in ("axial_strain", "volumetric_strain", "p", "q")}
 
@@ -87,7 +98,7 @@ def main():
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
                           dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),
-                          qp_rms_to_end=qp_error(resp, ref, 1.0))
+                          qp_rms_to_end=qp_error(resp, ref, 1.0), **machine(timing))
             print(old[n], flush=True)
             with meshio.xdmf.TimeSeriesReader(os.path.join(out, "fields.xdmf")) as reader:
                 points, cells = reader.read_points_cells()
