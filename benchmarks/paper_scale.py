@@ -41,7 +41,7 @@ CARRIED = {"continuation": "paused continuation, removed (5509869: the trial def
            # and paper_scale_default_rerun*.csv): the latest, on a new machine with a freshly prepared RVE, repeats
            # the f127a92 run to the last digit; the re-run in between, whose RVE came from that session's cache,
            # parts from both at the peak step
-           "default, previous run": "the same command measured at f127a92 (2026-12-16), on the machine then 1.27 "
+           "default, previous run": "the same command measured at f127a92 (2026-12-16), on the machine then 1.61 "
                                     "times faster: the latest run's result to the last digit",
            "default, re-run": "the same command measured at a5cac1f (2026-12-17) with that session's cached RVE: "
                               "another realisation from the peak step on (397 evaluations)"}
