@@ -56,9 +56,9 @@ def machine(timing):
     """How fast the machine ran the run (timing.json): the workers' seconds inside O.step() per DEM step of
     one RVE (us), and the shares of the machine's CPU time spent in user code, the kernel, idle and taken by
     the host (coupling.cpu_time; absent from runs made before it was recorded)."""
+    from coupling.cpu_time import SHARES
     out = dict(us_per_dem_step=1e6 * timing["farm_stepping_seconds"] / timing["dem_steps"])
-    out.update({k: timing[k] for k in ("cpu_user_share", "cpu_system_share", "cpu_idle_share", "cpu_steal_share")
-                if k in timing})
+    out.update({f"cpu_{k}_share": timing[f"cpu_{k}_share"] for k in SHARES if f"cpu_{k}_share" in timing})
     return out
 
 
