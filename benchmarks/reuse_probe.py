@@ -13,8 +13,12 @@ reuse (those not kept, plus one at commit for a kept RVE whose last run was not 
 against those they ran.  It replays the recorded Newton path, which reuse would itself change a little: an
 estimate of the saving, not a measurement of the method.
 
-Usage: scripts/py benchmarks/reuse_probe.py   (about 2 min; writes results/reuse_probe.csv and
-       results/reuse_probe_moves.csv: quantiles of the moves per evaluation of a step)
+It also records every answer's stress and tangent, and compares each RVE's answer with its answer at the
+evaluation before, as it was (plain reuse) and corrected by that answer's tangent (a linearised reuse).
+
+Usage: scripts/py benchmarks/reuse_probe.py   (about 2 min; writes results/reuse_probe.csv,
+       results/reuse_probe_moves.csv: quantiles of the moves per evaluation of a step, and
+       results/reuse_probe_linear.csv: the two reuses' errors by move)
 """
 import os
 import runpy
@@ -30,11 +34,13 @@ from runner import ROOT, write_rows  # noqa: E402
 TOLERANCES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 3e-1)
 
 
-def recorded_steps(out):
+def recorded_steps(out, answers=None):
     """Run the demo in this process, recording each accepted step's evaluations: a list (per step) of the
-    (n_gp, dim*dim) increments its evaluations ran, the first one not continued."""
+    (n_gp, dim*dim) increments its evaluations ran, the first one not continued.  ``answers``, a list, gets
+    per step the evaluations' (stress (n_gp, size), tangent (n_gp, size * size)) and the step's converged
+    stress before it (Voigt, Pa)."""
     import coupling.solver as solver
-    steps, current = [], []
+    steps, current, replies = [], [], []
     evaluate, accept = solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept
 
     def recording_evaluate(self, continued=False):
@@ -42,12 +48,17 @@ def recorded_steps(out):
         if note is not None:
             if "(continued)" not in note:
                 current.clear()  # a restart or a new attempt: the path begins again
+                replies.clear()
             current.append(self.q.gradient(self.du).reshape(self.q.n, -1).copy())
+            replies.append(tuple(np.array(a, dtype=float).reshape(self.q.n, -1) for a in self._trial))
         return note
 
     def recording_accept(self):
         steps.append(list(current))
+        if answers is not None:
+            answers.append((list(replies), np.array(self.stress_conv, dtype=float).reshape(self.q.n, -1)))
         current.clear()
+        replies.clear()
         accept(self)
 
     solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = recording_evaluate, recording_accept
@@ -96,9 +107,57 @@ def move_quantiles(steps):
     return rows
 
 
+MOVE_BINS = (0.0, 0.01, 0.03, 0.1, 0.3, np.inf)
+
+
+def voigt_strain(dH):
+    """(n, size) engineering strains of (n, dim*dim) row-major increments, in the RVEs' Voigt order."""
+    from yade_rve.exchange import VOIGT_PAIRS
+    dim = int(round(np.sqrt(dH.shape[1])))
+    h = dH.reshape(-1, dim, dim)
+    return np.stack([h[:, i, j] if i == j else h[:, i, j] + h[:, j, i] for i, j in VOIGT_PAIRS[dim]], axis=1)
+
+
+def linear_prediction_rows(steps, answers):
+    """Rows per bin of an RVE's move between two successive evaluations of a step (relative to the step's RMS
+    increment): how far its second answer is from its first (plain reuse's error) and from the first
+    corrected by its tangent, D (dstrain_2 - dstrain_1) (a linearised reuse's error), as the RMS of
+    |dstress| over the bin, relative to the RVE's mean pressure and to the step's RMS stress change."""
+    from coupling.voigt import p_q
+    samples = []
+    for calls, (replies, before) in zip(steps, answers):
+        if len(calls) < 2:
+            continue
+        size = before.shape[1]
+        dim = int(round(np.sqrt(calls[0].shape[1])))
+        scale = np.sqrt(np.mean(np.sum(calls[0] ** 2, axis=1)))
+        change = np.sqrt(np.mean(np.sum((replies[-1][0] - before) ** 2, axis=1)))
+        pressure = np.abs(p_q(before, dim)[0])
+        for k in range(1, len(calls)):
+            (s0, d0), (s1, _) = replies[k - 1], replies[k]
+            move = np.max(np.abs(calls[k] - calls[k - 1]), axis=1) / scale
+            de = voigt_strain(calls[k]) - voigt_strain(calls[k - 1])
+            linear = s0 + np.einsum("nij,nj->ni", d0.reshape(-1, size, size), de)
+            for m, r, l, p in zip(move, np.linalg.norm(s1 - s0, axis=1), np.linalg.norm(s1 - linear, axis=1),
+                                  pressure):
+                samples.append((m, r / p, l / p, r / change, l / change))
+    a = np.array(samples)
+    rows = []
+    for lo, hi in zip(MOVE_BINS[:-1], MOVE_BINS[1:]):
+        b = a[(a[:, 0] >= lo) & (a[:, 0] < hi)]
+        if len(b) == 0:
+            continue
+        rms = np.sqrt(np.mean(b[:, 1:] ** 2, axis=0))
+        rows.append(dict(move_from=lo, move_to=hi, samples=len(b), share=len(b) / len(a),
+                         reuse_error_of_p=rms[0], linearised_error_of_p=rms[1],
+                         reuse_error_of_step_change=rms[2], linearised_error_of_step_change=rms[3]))
+    return rows
+
+
 def main():
+    answers = []
     with tempfile.TemporaryDirectory() as tmp:
-        steps = recorded_steps(os.path.join(tmp, "run"))
+        steps = recorded_steps(os.path.join(tmp, "run"), answers)
     rows = []
     for tol in TOLERANCES:
         reused, ran = replayed_tails(steps, tol)
@@ -110,6 +169,13 @@ def main():
         print(f"evaluation {r['evaluation']}: median move {r['q50']:.3g} of the step's RMS increment "
               f"(10 % of the RVEs under {r['q10']:.3g})")
     write_rows("reuse_probe_moves.csv", quantiles)
+    linear = linear_prediction_rows(steps, answers)
+    for r in linear:
+        print(f"move {r['move_from']:g} to {r['move_to']:g} ({100 * r['share']:.0f} % of the answers): reuse "
+              f"{100 * r['reuse_error_of_p']:.3g} % of p, linearised {100 * r['linearised_error_of_p']:.3g} % of p "
+              f"({r['reuse_error_of_step_change']:.3g} and {r['linearised_error_of_step_change']:.3g} of the "
+              "step's stress change)")
+    write_rows("reuse_probe_linear.csv", linear)
 
 
 if __name__ == "__main__":
