@@ -13,9 +13,10 @@ Aitken factor).  Each run's
 whole-command wall time, DEM work (mean and largest per step, timing.json) and its q/p against the earlier
 run kept in benchmarks/results/paper_scale.csv (measured at commit 9d881ea), RMS relative to that run's q/p
 up to 2 % axial strain and to the end, and how fast the machine ran it (microseconds per DEM step, the shares
-of its CPU time: user, kernel, idle, taken by the host) go to paper_scale_runs.csv; the curves of all of them and each
-run's last accumulated deviatoric strain (the band, cell values in paper_scale_<variant>_band.csv) to
-paper_scale_runs.png.  The runs' response.csv are kept as paper_scale_<variant>.csv.
+of its CPU time: user, kernel, idle, taken by the host; and the machine's pace measured apart just before and
+after the run, ``machine_pace.py``: microseconds per DEM step of one RVE alone) go to paper_scale_runs.csv;
+the curves of all of them and each run's last accumulated deviatoric strain (the band, cell values in
+paper_scale_<variant>_band.csv) to paper_scale_runs.png.  The runs' response.csv are kept as paper_scale_<variant>.csv.
 
 Usage: scripts/py benchmarks/paper_scale.py default restarts      (about 10 to 20 minutes each)
 """
@@ -27,6 +28,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from machine_pace import machine_pace  # noqa: E402
 from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows  # noqa: E402
 
 VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": [],
@@ -88,8 +90,11 @@ def main():
             cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--paper", "--out", out, *VARIANTS[n]]
             if n in RANKS:
                 cmd = [shutil.which("mpirun"), "-n", str(RANKS[n]), "--oversubscribe", *cmd]
-            print("running", " ".join([os.path.basename(cmd[0]), *cmd[1:]]), flush=True)
+            pace_before = machine_pace()["median"]
+            print("running", " ".join([os.path.basename(cmd[0]), *cmd[1:]]), f"(the machine's pace: "
+                  f"{pace_before:.0f} us per DEM step of one RVE alone)", flush=True)
             _, wall = timed_command(cmd, n)
+            pace_after = machine_pace()["median"]
             shutil.copyfile(os.path.join(out, "response.csv"), os.path.join(RESULTS, f"paper_scale_{stem}.csv"))
             timing = json.load(open(os.path.join(out, "timing.json")))
             resp = columns(read_rows(f"paper_scale_{stem}.csv"))
@@ -98,7 +103,8 @@ def main():
                           run_seconds=timing["wall_seconds"], checkpoint_seconds=timing["checkpoint_seconds"],
                           evaluations=timing["iterations"], dem_work_mean=timing["dem_work_mean"],
                           dem_work_max=timing["dem_work_max"], qp_rms_to_2pc=qp_error(resp, ref, 0.02),
-                          qp_rms_to_end=qp_error(resp, ref, 1.0), **machine(timing))
+                          qp_rms_to_end=qp_error(resp, ref, 1.0), **machine(timing),
+                          pace_us_before=pace_before, pace_us_after=pace_after)
             print(old[n], flush=True)
             with meshio.xdmf.TimeSeriesReader(os.path.join(out, "fields.xdmf")) as reader:
                 points, cells = reader.read_points_cells()
