@@ -14,7 +14,8 @@ against those they ran.  It replays the recorded Newton path, which reuse would 
 estimate of the saving, not a measurement of the method.
 
 It also records every answer's stress and tangent, and compares each RVE's answer with its answer at the
-evaluation before, as it was (plain reuse) and corrected by that answer's tangent (a linearised reuse).
+evaluation before, as it was (plain reuse), corrected by that answer's tangent (a linearised reuse), and
+corrected by the fraction of it that fits the answers best (how stiff the Eq. 5 tangent is against them).
 
 Usage: scripts/py benchmarks/reuse_probe.py   (about 2 min; writes results/reuse_probe.csv,
        results/reuse_probe_moves.csv: quantiles of the moves per evaluation of a step, and
@@ -120,37 +121,39 @@ def voigt_strain(dH):
 
 def linear_prediction_rows(steps, answers):
     """Rows per bin of an RVE's move between two successive evaluations of a step (relative to the step's RMS
-    increment): how far its second answer is from its first (plain reuse's error) and from the first
-    corrected by its tangent, D (dstrain_2 - dstrain_1) (a linearised reuse's error), as the RMS of
-    |dstress| over the bin, relative to the RVE's mean pressure and to the step's RMS stress change."""
+    increment): how far its second answer is from its first (plain reuse's error), from the first corrected by
+    its tangent, D (dstrain_2 - dstrain_1) (a linearised reuse's error), and from the first corrected by
+    a D (dstrain_2 - dstrain_1), with a the bin's least-squares factor (how much of the Eq. 5 tangent's
+    prediction the answers follow); as the RMS of |dstress| over the bin relative to the RVE's mean pressure,
+    and the correlation of each Voigt component's change with its prediction."""
     from coupling.voigt import p_q
-    samples = []
+    moves, changes, predicted = [], [], []
     for calls, (replies, before) in zip(steps, answers):
         if len(calls) < 2:
             continue
         size = before.shape[1]
         dim = int(round(np.sqrt(calls[0].shape[1])))
         scale = np.sqrt(np.mean(np.sum(calls[0] ** 2, axis=1)))
-        change = np.sqrt(np.mean(np.sum((replies[-1][0] - before) ** 2, axis=1)))
-        pressure = np.abs(p_q(before, dim)[0])
+        pressure = np.abs(p_q(before, dim)[0])[:, None]
         for k in range(1, len(calls)):
             (s0, d0), (s1, _) = replies[k - 1], replies[k]
-            move = np.max(np.abs(calls[k] - calls[k - 1]), axis=1) / scale
+            moves.append(np.max(np.abs(calls[k] - calls[k - 1]), axis=1) / scale)
             de = voigt_strain(calls[k]) - voigt_strain(calls[k - 1])
-            linear = s0 + np.einsum("nij,nj->ni", d0.reshape(-1, size, size), de)
-            for m, r, l, p in zip(move, np.linalg.norm(s1 - s0, axis=1), np.linalg.norm(s1 - linear, axis=1),
-                                  pressure):
-                samples.append((m, r / p, l / p, r / change, l / change))
-    a = np.array(samples)
+            changes.append((s1 - s0) / pressure)
+            predicted.append(np.einsum("nij,nj->ni", d0.reshape(-1, size, size), de) / pressure)
+    move, change, pred = np.concatenate(moves), np.concatenate(changes), np.concatenate(predicted)
+    rms = lambda x: float(np.sqrt(np.mean(np.sum(x ** 2, axis=1))))  # noqa: E731
     rows = []
     for lo, hi in zip(MOVE_BINS[:-1], MOVE_BINS[1:]):
-        b = a[(a[:, 0] >= lo) & (a[:, 0] < hi)]
-        if len(b) == 0:
+        m = (move >= lo) & (move < hi)
+        if not m.any():
             continue
-        rms = np.sqrt(np.mean(b[:, 1:] ** 2, axis=0))
-        rows.append(dict(move_from=lo, move_to=hi, samples=len(b), share=len(b) / len(a),
-                         reuse_error_of_p=rms[0], linearised_error_of_p=rms[1],
-                         reuse_error_of_step_change=rms[2], linearised_error_of_step_change=rms[3]))
+        c, d = change[m], pred[m]
+        factor = float(np.sum(c * d) / np.sum(d * d))
+        rows.append(dict(move_from=lo, move_to=hi, samples=int(m.sum()), share=float(m.mean()),
+                         reuse_error_of_p=rms(c), linearised_error_of_p=rms(c - d), tangent_factor=factor,
+                         scaled_error_of_p=rms(c - factor * d),
+                         **{f"correlation_{i}": float(np.corrcoef(c[:, i], d[:, i])[0, 1]) for i in range(c.shape[1])}))
     return rows
 
 
@@ -172,9 +175,8 @@ def main():
     linear = linear_prediction_rows(steps, answers)
     for r in linear:
         print(f"move {r['move_from']:g} to {r['move_to']:g} ({100 * r['share']:.0f} % of the answers): reuse "
-              f"{100 * r['reuse_error_of_p']:.3g} % of p, linearised {100 * r['linearised_error_of_p']:.3g} % of p "
-              f"({r['reuse_error_of_step_change']:.3g} and {r['linearised_error_of_step_change']:.3g} of the "
-              "step's stress change)")
+              f"{100 * r['reuse_error_of_p']:.3g} % of p, linearised {100 * r['linearised_error_of_p']:.3g} %, "
+              f"with {r['tangent_factor']:.2f} x the tangent {100 * r['scaled_error_of_p']:.3g} %")
     write_rows("reuse_probe_linear.csv", linear)
 
 
