@@ -60,8 +60,8 @@ def machine_pace(steps=300, blocks=10):
 
 
 def main():
-    steps, blocks = (int(a) for a in (sys.argv[1:] + ["300", "10"][len(sys.argv[1:]):])[:2])
-    us = measure(steps, blocks)
+    args = [int(a) for a in sys.argv[1:3]]
+    us = measure(*args)  # (defaults: 300 steps, 10 blocks)
     print(json.dumps(dict(median=float(np.median(us)), min=float(np.min(us)), max=float(np.max(us)))))
 
 

@@ -22,7 +22,6 @@ Usage: scripts/py benchmarks/reuse_probe.py   (about 2 min; writes results/reuse
        results/reuse_probe_linear.csv: the two reuses' errors by move)
 """
 import os
-import runpy
 import sys
 import tempfile
 
@@ -30,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from acceptance import CASE  # noqa: E402
-from runner import ROOT, write_rows  # noqa: E402
+from runner import run_demo_here, write_rows  # noqa: E402
 
 TOLERANCES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 3e-1)
 
@@ -63,13 +62,8 @@ def recorded_steps(out, answers=None):
         accept(self)
 
     solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = recording_evaluate, recording_accept
-    sys.argv = [os.path.join(ROOT, "demos", "biaxial.py"), "--out", out, "--no-reference", "--no-micro",
-                "--checkpoint-every", "0", *map(str, CASE)]
     try:
-        runpy.run_path(sys.argv[0], run_name="__main__")
-    except SystemExit as e:
-        if e.code not in (None, 0):
-            raise
+        run_demo_here("biaxial", "--out", out, "--no-reference", "--no-micro", "--checkpoint-every", "0", *CASE)
     finally:
         solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = evaluate, accept
     return steps

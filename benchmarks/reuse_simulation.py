@@ -26,7 +26,6 @@ Usage: scripts/py benchmarks/reuse_simulation.py [--seeds 1 2 3 4 5]   (about 90
 import argparse
 import json
 import os
-import runpy
 import subprocess
 import sys
 
@@ -34,9 +33,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from acceptance import CASE  # noqa: E402
-from continuation_ensemble import as_response, qp, signed  # noqa: E402
+from continuation_ensemble import as_response, mean_se, qp, signed  # noqa: E402
 from reuse_probe import voigt_strain  # noqa: E402
-from runner import PY, ROOT, qp_error, read_rows, write_rows  # noqa: E402
+from runner import PY, qp_error, read_rows, run_demo_here, write_rows  # noqa: E402
 
 VARIANTS = {"default": (0.0, 0.0), "reuse 0.1, half tangent": (0.1, 0.5), "reuse 0.1, plain": (0.1, 0.0)}
 
@@ -85,13 +84,8 @@ def run_one(seed, tol, factor, out):
         accept(self)
 
     solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = reusing_evaluate, reusing_accept
-    sys.argv = [os.path.join(ROOT, "demos", "biaxial.py"), "--out", out, "--no-reference", "--no-micro",
-                "--no-render", "--checkpoint-every", "0", "--overwrite", "--seed", str(seed), *map(str, CASE)]
-    try:
-        runpy.run_path(sys.argv[0], run_name="__main__")
-    except SystemExit as e:
-        if e.code not in (None, 0):
-            raise
+    run_demo_here("biaxial", "--out", out, "--no-reference", "--no-micro", "--no-render", "--checkpoint-every", "0",
+                  "--overwrite", "--seed", seed, *CASE)
     with open(os.path.join(out, "reuse.json"), "w") as f:
         json.dump(counts, f)
 
@@ -148,9 +142,8 @@ def summary(rows):
         for k in ("qp_rms_to_2pc", "qp_rms_to_4pc", "signed_to_peak", "tails_saved", "dem_work_with_reuse",
                   "evaluations"):
             x = np.array([by[(s, v)][k] for s in seeds])
-            d = x - np.array([by[(s, "default")][k] for s in seeds])
-            se = lambda y: float(np.std(y, ddof=1) / np.sqrt(len(y))) if len(y) > 1 else float("nan")  # noqa: E731
-            row.update({k: float(x.mean()), f"{k}_se": se(x), f"{k}_paired": float(d.mean()), f"{k}_paired_se": se(d)})
+            (m, se), (pm, pse) = mean_se(x), mean_se(x - np.array([by[(s, "default")][k] for s in seeds]))
+            row.update({k: m, f"{k}_se": se, f"{k}_paired": pm, f"{k}_paired_se": pse})
         out.append(row)
         print({k: (round(val, 5) if isinstance(val, float) else val) for k, val in row.items()}, flush=True)
     return out

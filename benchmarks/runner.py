@@ -43,6 +43,18 @@ def timed_command(cmd, name):
     return p.stdout, seconds
 
 
+def run_demo_here(name, *args):
+    """Run ``demos/<name>.py`` with ``args`` in this process, so that a benchmark can wrap the solver's methods
+    first; raise if it exits with an error."""
+    import runpy
+    sys.argv = [os.path.join(ROOT, "demos", f"{name}.py"), *map(str, args)]
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    except SystemExit as e:
+        if e.code not in (None, 0):
+            raise
+
+
 def yade_reference(rve, out, *opts):
     """Pure-DEM reference on ``rve`` (``python -m yade_rve reference``); return its columns."""
     from coupling.rve_files import yade_rve

@@ -150,7 +150,8 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert timing["dem_work_mean"] == pytest.approx(timing["dem_steps"] / timing["dem_steps_needed"])
     # the machine's CPU time over the run, split (coupling.cpu_time): the documented keys reach timing.json (the
     # reading itself is checked against a busy loop in test_cpu_counters_count_a_busy_core)
-    assert {k for k in timing if k.startswith("cpu_")} == {f"cpu_{k}_share" for k in ("user", "system", "idle", "steal")}
+    shares = {f"cpu_{k}_share" for k in ("user", "system", "idle", "steal")}
+    assert {k for k in timing if k.startswith("cpu_")} == shares
     assert sum(timing[f"cpu_{k}_share"] for k in ("user", "system", "idle", "steal")) == pytest.approx(1)
     assert "DEM work" in log
     cfg = json.load(open(out / "config.json"))
