@@ -88,12 +88,30 @@ def at_floor(residuals, correction, options):
     reached the residual's floor: the RVEs' stress noise, against which further iterations only grind.
 
     Reached when the displacement has converged (the pending ``correction`` below utol), the last iteration
-    reduced the residual by less than 20 % and the residual is below ``floor_factor`` x rtol (above that a
-    stalled residual is a failure, not noise)."""
+    stalled (it reduced the residual by less than 20 %, and did not raise it: a rise is a failing iteration,
+    never a floor) and the residual is below ``floor_factor`` x rtol (above that a stalled residual is a
+    failure, not noise)."""
     if options.floor_factor <= 0 or len(residuals) < 2 or correction >= options.utol:
         return False
-    res = residuals[-1]
-    return res < options.floor_factor * options.rtol and res > 0.8 * residuals[-2]
+    res, before = residuals[-1], residuals[-2]
+    return res < options.floor_factor * options.rtol and 0.8 * before < res <= before
+
+
+AITKEN_CLIP = (0.2, 5.0)  # the range of the Aitken factor (coupling.newton.aitken)
+
+
+def judged_relaxation(omega):
+    """The factor by which the pending raw correction is judged against utol (per field where ``omega`` is a
+    tuple): the next Aitken factor, unless it sits at its lower clip, then 1.
+
+    Within its range the factor is the measured ratio of the last two corrections, and factor x raw is the
+    linear extrapolation of the error left: the step the next iterate would really take.  At the lower clip the
+    measured ratio lies beyond it (corrections opposing each other: the RVEs' noise, or an oscillation): the
+    next step is then a damping device, which does not shrink the error, and the raw correction (the tangent's
+    own estimate of it) is judged; otherwise a raw correction of 5 x utol would pass."""
+    if isinstance(omega, tuple):
+        return tuple(judged_relaxation(o) for o in omega)
+    return 1.0 if float(omega) <= AITKEN_CLIP[0] * (1 + 1e-12) else float(omega)
 
 
 @dataclass
@@ -108,19 +126,35 @@ class StepReport:
     floor: float = float("nan")  # the residual floor a (sub)step stopped at (at_floor), NaN if none did
 
 
+def _aitken_factor(omega, prev, raw):
+    """Irons-Tuck factor of one field's raw correction ``raw`` after ``prev`` (PETSc Vecs), from ``omega``."""
+    diff = raw - prev
+    dd = diff.dot(diff)
+    return 1.0 if dd == 0 else float(np.clip(-omega * prev.dot(diff) / dd, *AITKEN_CLIP))
+
+
 def aitken(omega, prev, raw):
-    """Irons-Tuck (Aitken) factor for the raw correction ``raw`` (a PETSc Vec copy), from the previous one.
+    """Irons-Tuck (Aitken) factor for the raw correction ``raw`` (a PETSc Vec copy, or a tuple of them, one per
+    field of a coupled problem, each relaxed by its own factor), from the previous one.
 
     The elastic (Eq. 5) tangent over-estimates the stiffness of a yielding RVE, so plain iterations converge
     linearly; the factor extrapolates that linear convergence.  Clipped to [0.2, 5] against noisy RVEs.
-    Returns (omega, raw) for the next call; the first call (``prev`` None) keeps ``omega``, the (sub)step's
-    first relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
+    Per field, because the fields' units differ (m, Pa): a block vector's factor would be the largest field's.
+    Returns (omega, raw) for the next call (omega a tuple where raw is); the first call (``prev`` None) keeps
+    ``omega``, the (sub)step's first relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
+    if isinstance(raw, tuple):
+        omegas = omega if isinstance(omega, tuple) else (float(omega),) * len(raw)
+        if prev is None:
+            return omegas, raw
+        return tuple(_aitken_factor(o, p, r) for o, p, r in zip(omegas, prev, raw)), raw
     if prev is None:
         return omega, raw
-    diff = raw - prev
-    dd = diff.dot(diff)
-    omega = 1.0 if dd == 0 else float(np.clip(-omega * prev.dot(diff) / dd, 0.2, 5.0))
-    return omega, raw
+    return _aitken_factor(omega, prev, raw), raw
+
+
+def _first(omega):
+    """The mechanics' factor of ``omega`` (a tuple's first field)."""
+    return float(omega[0]) if isinstance(omega, tuple) else float(omega)
 
 
 class NewtonLoop:
@@ -170,11 +204,14 @@ class NewtonLoop:
         last = (res, np.inf)
         while True:
             raw = sys_.solve_correction()
-            new_omega, new_prev = aitken(omega, prev, raw) if opt.acceleration == "aitken" else (1.0, raw)
+            if opt.acceleration == "aitken":
+                new_omega, new_prev = aitken(omega, prev, raw)
+            else:
+                new_omega, new_prev = ((1.0,) * len(raw) if isinstance(raw, tuple) else 1.0), raw
             if prev is not None and first_update is None:
-                first_update = new_omega
+                first_update = _first(new_omega)
             if evals:
-                pending = sys_.correction_size(new_omega, fraction)
+                pending = sys_.correction_size(judged_relaxation(new_omega), fraction)
                 last = (res, pending)
                 if res < 1e-10 or (res < opt.rtol and pending < opt.utol):
                     sys_.converged(fraction)

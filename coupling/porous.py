@@ -79,6 +79,7 @@ class PoroSolver(MultiscaleSolver):
 
     def __init__(self, *args, fluid=None, **kwargs):
         self.fluid = fluid or PoreFluid()
+        self.time = 0.0  # s, the time integrated by the accepted (sub)steps
         super().__init__(*args, **kwargs)
         self._block_problem()
 
@@ -148,8 +149,12 @@ class PoroSolver(MultiscaleSolver):
 
     # -- the system the Newton loop drives ---------------------------------------------------------
     def start(self, fraction):
+        """The (sub)step's share of the load and of the time step: a step cut to ``fraction`` integrates the flow
+        over fraction x time_step."""
         super().start(fraction)
         self.dp.x.array[:] = 0.0
+        self.dt.value = self.fluid.time_step * fraction
+        self._dt_trial = self.fluid.time_step * fraction
 
     def predict(self, fraction):
         """The mechanics' predictor, with the pore-pressure increments weighted alike."""
@@ -177,6 +182,8 @@ class PoroSolver(MultiscaleSolver):
         return max(self.residuals)
 
     def solve_correction(self):
+        """The Newton correction of (du, dp); returned per field (copies of ddu's and ddp's vectors), so that the
+        Newton loop relaxes each by its own Aitken factor (coupling.newton.aitken)."""
         self.A.zeroEntries()
         fem.petsc.assemble_matrix_block(self.A, self.a_block, bcs=self._bcs())
         self.A.assemble()
@@ -187,19 +194,27 @@ class PoroSolver(MultiscaleSolver):
         self.ddp.x.array[:] = dp
         self.ddu.x.scatter_forward()
         self.ddp.x.scatter_forward()
-        return self.dx_vec.copy()
+        return self.ddu.vector.copy(), self.ddp.vector.copy()
+
+    def correction_size(self, omega, fraction):
+        """The displacement correction's size (the mechanics', :meth:`MultiscaleSolver.correction_size`) for the
+        per-field factors ``omega`` = (displacement's, pore pressure's)."""
+        return super().correction_size(omega[0], fraction)
 
     def apply_correction(self, omega, fraction):
-        self.dp.x.array[:] += omega * self.ddp.x.array
-        return super().apply_correction(omega, fraction)
+        """du += omega[0] ddu, dp += omega[1] ddp; the displacement correction's size."""
+        self.dp.x.array[:] += omega[1] * self.ddp.x.array
+        return super().apply_correction(omega[0], fraction)
 
     def converged(self, fraction):
         super().converged(fraction)
         self.dp_prev2, self.dp_prev = self.dp_prev, self.dp.x.array.copy()
 
     def accept(self):
-        """The step's pore pressure becomes the converged one; then the mechanics' accept (RVEs committed, mesh
-        moved); the storage and conductivity follow the RVEs' new porosity."""
+        """The step's pore pressure becomes the converged one and its time step is added to ``time`` (s); then the
+        mechanics' accept (RVEs committed, mesh moved); the storage and conductivity follow the RVEs' new
+        porosity."""
+        self.time += self._dt_trial
         self.p.x.array[:] += self.dp.x.array
         self.dp.x.array[:] = 0.0
         super().accept()
@@ -217,7 +232,7 @@ class PoroSolver(MultiscaleSolver):
         return self.comm.allreduce(fem.assemble_scalar(self._p_mean), op=MPI.SUM) / self.area()
 
     def checkpoint_arrays(self):
-        out = dict(pore_pressure=self.p.x.array)
+        out = dict(pore_pressure=self.p.x.array, time=np.array(self.time))
         for name in ("dp_prev", "dp_prev2"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
@@ -225,6 +240,7 @@ class PoroSolver(MultiscaleSolver):
 
     def restore_arrays(self, data):
         self.p.x.array[:] = data["pore_pressure"]
+        self.time = float(data["time"]) if "time" in data else float("nan")  # (a checkpoint before time was kept)
         self.dp_prev, self.dp_prev2 = data.get("dp_prev"), data.get("dp_prev2")
 
     def extra_fields(self):

@@ -182,12 +182,15 @@ class MultiscaleSolver(Measures):
         """The size omega ddu would have once added to du, relative to the load step's increment (this
         (sub)step's, scaled to a whole step): the same displacement accuracy for every step, cut or not, all
         through the run (the original code's ||du||/||u|| fades as the total displacement grows)."""
+        return self._displacement_correction_size(omega, fraction)
+
+    def _displacement_correction_size(self, omega, fraction):
         size = self.linear.norm(self.ddu.x.array)
         return omega * size * fraction / max(self.linear.norm(self.du.x.array + omega * self.ddu.x.array), 1e-30)
 
     def apply_correction(self, omega, fraction):
         """du += omega ddu; its correction_size."""
-        size = self.correction_size(omega, fraction)
+        size = self._displacement_correction_size(omega, fraction)
         self.du.x.array[:] += omega * self.ddu.x.array
         return size
 

@@ -35,7 +35,7 @@ class SaturatedBiaxialSpecimen(BiaxialSpecimen):
         row = super().response(solver)
         pw = solver.mean_pore_pressure()
         row.update(pore_pressure=pw, excess_pore_pressure=pw - self.fluid.pore_pressure,
-                   total_sxx=row["sxx"] - pw, time=solver.step_count * self.fluid.time_step)
+                   total_sxx=row["sxx"] - pw, time=solver.time)
         return row
 
     def summary(self, row):

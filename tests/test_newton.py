@@ -1,0 +1,143 @@
+"""Newton acceptance (coupling.newton): a residual floor is a stall, never a rise; the displacement is judged by
+the correction the tangent says is left; coupled fields are relaxed each by its own factor; a cut u-p step
+integrates its own share of time."""
+import json
+
+import numpy as np
+
+from conftest import ROOT, run_py
+
+
+class _Linear:
+    """A NewtonLoop system (FEM-side test double) of independent fields: field i responds linearly, A_i du_i =
+    f_i, and its "tangent" is ``stiff[i]`` x A_i (above 1: too stiff, like the Eq. 5 tangent of a yielding RVE;
+    below 1: too soft, the iterations overshoot).  ``fields`` > 1: the corrections are returned per field."""
+
+    def __init__(self, stiff, scales, fields=True):
+        self.A = [np.array([[3.0, 1.0], [1.0, 2.0]]) * s for s in scales]
+        self.K = [k * a for k, a in zip(stiff, self.A)]
+        self.f = [np.array([1.0, -0.5]) * s for s in scales]
+        self.fields, self.step_count = fields, 0
+        self.du = [np.zeros(2) for _ in scales]
+
+    def exact(self):
+        return [np.linalg.solve(a, f) for a, f in zip(self.A, self.f)]
+
+    def start(self, fraction):
+        self.du = [np.zeros(2) for _ in self.A]
+
+    def residual(self):
+        self.r = [f - a @ d for f, a, d in zip(self.f, self.A, self.du)]
+        return max(float(np.linalg.norm(r) / np.linalg.norm(f)) for r, f in zip(self.r, self.f))
+
+    def solve_correction(self):
+        self.ddu = [np.linalg.solve(k, r) for k, r in zip(self.K, self.r)]
+        return tuple(d.copy() for d in self.ddu) if self.fields else np.concatenate(self.ddu)
+
+    def _omegas(self, omega):
+        return omega if isinstance(omega, tuple) else (omega,) * len(self.A)
+
+    def correction_size(self, omega, fraction):
+        w = self._omegas(omega)[0]
+        return float(w * np.linalg.norm(self.ddu[0]) / max(np.linalg.norm(self.du[0] + w * self.ddu[0]), 1e-30))
+
+    def apply_correction(self, omega, fraction):
+        size = self.correction_size(omega, fraction)
+        self.du = [d + w * dd for d, w, dd in zip(self.du, self._omegas(omega), self.ddu)]
+        return size
+
+    def evaluate(self, continued=False):
+        return "linear"
+
+    def converged(self, fraction):
+        pass
+
+    def accept(self):
+        pass
+
+    def revert(self):
+        pass
+
+
+def _loop(system, **options):
+    from coupling.newton import NewtonLoop, NewtonOptions
+    return NewtonLoop(system, NewtonOptions(predictor=False, **options), lambda *a, **k: None)
+
+
+def test_a_rising_residual_is_never_a_floor():
+    """at_floor accepted residuals that rose (1e-2 then 2.9e-2 at rtol 1e-2): a floor is a stall."""
+    from coupling.newton import NewtonOptions, at_floor
+    o = NewtonOptions(rtol=1e-2, utol=3e-2, floor_factor=3.0)
+    assert not at_floor([1.0e-2, 2.9e-2], 1e-3, o)
+    assert not at_floor([1.0e-2, 1.01e-2], 1e-3, o)
+    assert at_floor([1.3e-2, 1.28e-2], 1e-3, o)
+
+
+class _Noisy(_Linear):
+    """One field, exact tangent, and a response whose noise alternates in sign from one evaluation to the next
+    (the RVEs' stress scatter): the iterates oscillate about the exact increment by A^-1 noise."""
+
+    def __init__(self, noise):
+        super().__init__(stiff=(1.0,), scales=(1.0,))
+        self.noise, self.sign = noise * np.linalg.norm(self.f[0]), 1.0
+
+    def evaluate(self, continued=False):
+        self.sign = -self.sign
+        return "noisy"
+
+    def residual(self):
+        res = super().residual()
+        self.r[0] = self.r[0] + self.sign * self.noise * np.array([1.0, 0.0])
+        return res
+
+
+def test_the_displacement_is_judged_by_the_raw_correction_where_aitken_sits_at_its_clip():
+    """The pending correction is judged as the next iterate would take it, factor x raw, while the Aitken factor
+    lies within its range (there it extrapolates the error left: a linear response with a tangent 3 x too soft
+    is accepted within utol of the exact increment); at the lower clip, 0.2, the raw correction is judged, so a
+    raw correction of 5 x utol no longer passes (the clip is reached by opposing corrections, the RVEs' noise,
+    which a linear double cannot make: that part is checked on the factor itself)."""
+    from coupling.newton import AITKEN_CLIP, judged_relaxation
+    assert judged_relaxation(0.5) == 0.5 and judged_relaxation(2.0) == 2.0
+    assert judged_relaxation(AITKEN_CLIP[0]) == 1.0 and judged_relaxation((AITKEN_CLIP[0], 3.0)) == (1.0, 3.0)
+    for soft in (0.3, 0.5):
+        system = _Linear(stiff=(soft,), scales=(1.0,))
+        _loop(system, rtol=0.5, utol=1e-2, max_iter=40, floor_factor=0).step()
+        exact = system.exact()[0]
+        assert np.linalg.norm(system.du[0] - exact) / np.linalg.norm(exact) < 1e-2
+
+
+def test_coupled_fields_are_relaxed_each_by_its_own_factor():
+    """Two independent fields of scales 1 and 1e6 (m and Pa), the first's tangent 2 x too stiff, the second's
+    2 x too soft: relaxed per field, the pair converges in as many evaluations as each field alone (Aitken
+    finds each field's factor, 2 and 1/2); a block vector's factor is the large field's, 1/2, and the first
+    field then converges only linearly."""
+    from coupling.newton import aitken
+    alone = _Linear(stiff=(2.0,), scales=(1.0,))
+    n_alone = _loop(alone, rtol=1e-10, utol=1e-10).step().iterations
+    pair = _Linear(stiff=(2.0, 0.5), scales=(1.0, 1e6))
+    n_pair = _loop(pair, rtol=1e-10, utol=1e-10).step().iterations
+    assert n_pair == n_alone <= 3, (n_pair, n_alone)
+    for d, e in zip(pair.du, pair.exact()):
+        assert np.allclose(d, e, rtol=1e-9)
+    block = _Linear(stiff=(2.0, 0.5), scales=(1.0, 1e6), fields=False)
+    assert _loop(block, rtol=1e-10, utol=1e-10, max_iter=60).step().iterations > 2 * n_alone
+    # the factors themselves: per field, each what that field alone gives
+    prev, raw = (np.array([1.0, 0.0]), np.array([1e6, 0.0])), (np.array([0.5, 0.0]), np.array([-1e6, 0.0]))
+    omega, _ = aitken((1.0, 1.0), prev, raw)
+    assert omega == (aitken(1.0, prev[0], raw[0])[0], aitken(1.0, prev[1], raw[1])[0]) == (2.0, 0.5)
+
+
+def test_a_cut_u_p_step_integrates_its_own_share_of_time():
+    """Terzaghi's column (the u-p solver, elastic double) with every load step of dt failing at full size and
+    cut into two halves, against the uncut run of dt / 2: the same pore pressures (1e-9 of the initial excess)
+    and times at the same steps.  (Before: each half integrated dt, 16 % of p0 apart.)"""
+    out = run_py(ROOT / "tests" / "porous_cuts_check.py", 0.01, 4, timeout=300)
+    r = json.loads([line for line in out.splitlines() if line.startswith("RESULT ")][-1][7:])
+    uncut, cut = r["uncut"], r["cut"]
+    assert cut["cuts"] == [1] * 4 and uncut["cuts"] == [0] * 8
+    assert np.allclose(cut["times"], uncut["times"][1::2], rtol=1e-12)
+    assert np.allclose(cut["times"], r["cut"]["dt"] * np.arange(1, 5), rtol=1e-12)
+    p_uncut, p_cut = np.array(uncut["pressures"])[1::2], np.array(cut["pressures"])
+    assert np.abs(p_cut - p_uncut).max() < 1e-9 * r["uncut"]["p0"]
+    assert p_cut[-1].min() < 0.9 * r["uncut"]["p0"]  # the flow has drained part of the column
