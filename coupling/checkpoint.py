@@ -2,7 +2,7 @@
 
 ``OUT/checkpoints/step_KKKKK/`` holds ``states/rve_<cell>_<point>.xml.bz2`` (every
 converged RVE), ``fem_rank<R>.npz`` (per rank: displacement, mesh coordinates,
-converged stress and tangent, accumulated deviatoric strain, micro state and the
+converged stress and tangent, the solver's modulus, accumulated deviatoric strain, micro state and the
 history of the written fields), ``run.json`` (step and response rows) and
 ``COMPLETE``, written last (after every file is fsynced), so a killed run leaves
 either a whole checkpoint or a folder without ``COMPLETE`` that is ignored.  (The RVE
@@ -69,6 +69,7 @@ def save(out, k, solver, acc_dev, history, rows, keep):
     arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
                   tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
                   frac_prev=np.array(solver.frac_prev), relaxation_prev=np.array(solver.relaxation_prev),
+                  modulus=np.array(solver.modulus),
                   drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev),
                   drive_prev2=np.array([] if solver.drive_prev2 is None else solver.drive_prev2))
     for name in ("du_prev", "du_prev2"):  # the predictor's last two converged increments

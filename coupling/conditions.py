@@ -53,7 +53,9 @@ class TaggedFacets:
 class Boundaries:
     """The named boundaries of a mesh: their facets and vertices, dofs and facet measures.
 
-    ``markers`` {name: marker(x) or TaggedFacets}."""
+    ``markers`` {name: marker(x), a tuple of markers (the union of their facets: a facet must lie wholly on
+    one of them, so that a boundary of two opposite edges does not take in the facet that joins them), or
+    TaggedFacets}."""
 
     def __init__(self, msh, markers):
         self.msh = msh
@@ -69,9 +71,12 @@ class Boundaries:
                 self.facets[name] = facets
                 self.vertices[name] = np.unique(np.concatenate([f2v.links(f) for f in facets])
                                                 if len(facets) else np.zeros(0, np.int32)).astype(np.int32)
-            else:
-                self.facets[name] = dmesh.locate_entities_boundary(msh, fdim, m)
-                self.vertices[name] = dmesh.locate_entities_boundary(msh, 0, m)
+            else:  # a marker, or a tuple of markers: the union of their facets (and vertices)
+                parts = m if isinstance(m, tuple) else (m,)
+                self.facets[name] = np.unique(np.concatenate(
+                    [dmesh.locate_entities_boundary(msh, fdim, p) for p in parts])).astype(np.int32)
+                self.vertices[name] = np.unique(np.concatenate(
+                    [dmesh.locate_entities_boundary(msh, 0, p) for p in parts])).astype(np.int32)
 
     def dofs(self, where, sub):
         """Dofs of (sub)space ``sub`` on boundary ``where`` (a name starting "point:" selects vertices only)."""

@@ -62,6 +62,13 @@ class QuadratureMap:
         x = fem.Expression(ufl.SpatialCoordinate(self.mesh), self.points)
         return x.eval(self.cells).reshape(-1, self.mesh.geometry.dim)
 
+    def volumes(self):
+        """Current volume of each owned Gauss point, (n,): its quadrature weight x |det J| of the mesh as it is now
+        (m^2 per unit thickness in 2D, m^3 in 3D); they sum to the owned cells' area (volume)."""
+        if not hasattr(self, "_det_j"):
+            self._det_j = fem.Expression(abs(ufl.JacobianDeterminant(self.mesh)), self.points)
+        return self._det_j.eval(self.cells).reshape(-1) * np.tile(self.weights, self.n_own)
+
     def set(self, stress, tangent, dH=None):
         """Store (n, size) Cauchy stress, (n, size, size) tangent and the first Piola stress of the increment
         ``dH`` (n, dim, dim; None: zero, P = sigma) in the quadrature functions (ghosts updated)."""

@@ -76,7 +76,9 @@ class RetainingWallSpecimen(Specimen):
         tol = 1e-9 * w
         return {"left": lambda x: np.isclose(x[0], 0.0, atol=tol), "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol),
                 "surface": lambda x: np.isclose(x[1], h, atol=tol),
-                "base": lambda x: np.isclose(x[0], w, atol=tol) & (x[1] < yb - tol),
+                # the facets of the right side below the wall's foot (their vertices up to it) and above it: every
+                # facet in one; the foot's node is in both, and the wall's condition (listed last) moves it
+                "base": lambda x: np.isclose(x[0], w, atol=tol) & (x[1] < yb + tol),
                 "wall": lambda x: np.isclose(x[0], w, atol=tol) & (x[1] > yb - tol)}
 
     def dirichlet(self):

@@ -25,6 +25,10 @@ from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
 
 
+# the micro state's columns of response.csv: means over the domain (weighted by the Gauss points' current volumes)
+MEAN_MICRO = ("void_ratio", "coordination", "rotation")
+
+
 def failure_advice(out, k, saved, done, off):
     """What a user can do after load step ``k`` failed to converge (``done`` of it accepted), the last
     checkpoint being step ``saved`` (0: none; ``off``: checkpoints were switched off)."""
@@ -109,6 +113,10 @@ def run(specimen, args, title, alongside=None):
         retuned_config(out, resume[0], args.retuned)
     t_start, cpu_start = time.perf_counter(), cpu_counters()
     solver_class, solver_options = getattr(specimen, "solver", (MultiscaleSolver, {}))
+    if resume:  # the checkpoint's solver state, restored below; its modulus is the run's, not the resumed RVEs'
+        saved, data, history = checkpoint.load(resume[1], comm.rank)
+        if "modulus" in data:
+            solver_options = dict(solver_options, modulus=float(data["modulus"]))
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
                           options=opts, log=log, platens=specimen.platens(), **solver_options)
@@ -120,7 +128,6 @@ def run(specimen, args, title, alongside=None):
     n_gp = comm.allreduce(solver.q.n, op=MPI.SUM)
     fields = FieldWriter(solver, os.path.join(out, "fields.xdmf"))  # on the initial mesh, before any restore
     if resume:
-        saved, data, history = checkpoint.load(resume[1], comm.rank)
         if not np.array_equal(data["gps"], solver.q.gps):
             raise SystemExit(f"error: --resume {out}: the Gauss points differ from the checkpoint's")
         solver.u.x.array[:] = data["u"]
@@ -144,8 +151,7 @@ def run(specimen, args, title, alongside=None):
         acc_dev = solver.acc_dev
         micro0 = initial_micro(rves, solver.q.gps, getattr(args, "rve_field_seed", 1))
         solver.set_micro(micro0)
-        mean0 = {k: comm.allreduce(float(micro0[k].sum()), op=MPI.SUM) / n_gp for k in ("void_ratio", "coordination",
-                                                                                        "rotation")}
+        mean0 = {k: solver.gauss_mean(micro0[k]) for k in MEAN_MICRO}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
                      correction=0.0, cuts=0, wall_seconds=0.0, **mean0)]
         specimen.accepted(solver, rows[0], acc_dev)
@@ -187,8 +193,8 @@ def run(specimen, args, title, alongside=None):
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, dem_work=rep.dem_work, residual=rep.residual,
                        floor=rep.floor, correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
-            for key in ("void_ratio", "coordination", "rotation"):
-                row[key] = comm.allreduce(float(micro[key].sum()), op=MPI.SUM) / n_gp
+            for key in MEAN_MICRO:
+                row[key] = solver.gauss_mean(micro[key])
             specimen.accepted(solver, row, acc_dev)
             rows.append(row)
             last = specimen.finished(k, args.steps)
@@ -237,6 +243,7 @@ def run(specimen, args, title, alongside=None):
     timing.update(dem_work_mean=float(timing["dem_steps"] / timing["dem_steps_needed"])
                   if timing["dem_steps_needed"] else float("nan"),  # this run's DEM work per step, in evaluations
                   dem_work_max=float(np.nanmax(work)) if np.isfinite(work).any() else float("nan"))
+    timing.update(acceptance(rows, opts))
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
     if args.backend != "elastic" and args.micro:
@@ -251,8 +258,24 @@ def run(specimen, args, title, alongside=None):
     finally:
         if render is not None:
             render.join()
-    log(f"done in {time.perf_counter() - t_start:.1f} s; outputs in {out}")
+    log(f"done in {time.perf_counter() - t_start:.1f} s; {acceptance_line(timing)}; outputs in {out}")
     return rows
+
+
+def acceptance(rows, options):
+    """How the run's load steps were accepted, from its response rows (all steps, those before a resume too):
+    ``floor_steps`` (steps that stopped at their residual floor, :func:`coupling.newton.at_floor`), the largest
+    accepted residual and the tolerance it is judged by, ``cut_steps``."""
+    done = rows[1:]
+    floors = [r for r in done if np.isfinite(r.get("floor", np.nan))]
+    return dict(floor_steps=len(floors), residual_max=float(max((r["residual"] for r in done), default=0.0)),
+                rtol=options.rtol, cut_steps=sum(1 for r in done if r.get("cuts", 0) > 0))
+
+
+def acceptance_line(timing):
+    """The run's last line's account of its acceptance (see :func:`acceptance`)."""
+    return (f"{timing['floor_steps']} steps accepted at their residual floor, largest accepted residual "
+            f"{timing['residual_max']:.2e} (rtol {timing['rtol']:g}), {timing['cut_steps']} steps cut")
 
 
 class Background:

@@ -61,12 +61,21 @@ class SimpleShearSpecimen(RectangleSpecimen):
 
     def boundaries(self):
         edges = rectangle_edges(self.width, self.height)
-        return dict(edges, sides=lambda x: edges["left"](x) | edges["right"](x))
+        tol = 1e-9 * max(self.width, self.height)
+        corner = lambda x, left: np.isclose(x[1], self.height, atol=tol) & np.isclose(  # noqa: E731
+            x[0], 0.0 if left else self.width, atol=tol)
+        return {"bottom": edges["bottom"], "top": edges["top"],
+                "sides": (edges["left"], edges["right"]),
+                "point:top_left": lambda x: corner(x, True), "point:top_right": lambda x: corner(x, False)}
 
     def dirichlet(self):
         h = self.height
+        self._corners = (h, h)  # current heights (m) of the top corners: the walls' lengths up to the top platen
+        # the walls turn about their bottom hinges: a side node at height y moves y / (its wall's top corner's
+        # height) x the top's increment, so the corners move with the top, one value (the walls straight) as
+        # the top settles or dilates
         bcs = [Dirichlet("bottom", 0, 0.0), Dirichlet("bottom", 1, 0.0),
-               Dirichlet("sides", 0, self.shear_per_step * h, profile=lambda x: x[1] / h),
+               Dirichlet("sides", 0, self.shear_per_step * h, profile=self._wall_profile),
                Dirichlet("top", 0, self.shear_per_step * h)]
         if self.constant_volume:
             bcs.append(Dirichlet("top", 1, 0.0))
@@ -81,13 +90,13 @@ class SimpleShearSpecimen(RectangleSpecimen):
 
     # -- measurements ----------------------------------------------------
     def response(self, solver):
-        """Shear strain (top displacement / H), top stresses from the platen force, mean p of the RVEs."""
+        """Shear strain (top displacement / H), top stresses from the platen force, mean p of the RVEs (weighted
+        by the Gauss points' current volumes)."""
         w = self.width  # the top keeps its width in simple shear
         ux = solver.boundary_mean("top", 0) - self.width / 2
         uy = solver.boundary_mean("top", 1) - self.height
         s = solver.stress_conv
-        n = solver.comm.allreduce(len(s), op=MPI.SUM)
-        p = solver.comm.allreduce(float(-(s[:, 0] + s[:, 1]).sum() / 2), op=MPI.SUM) / max(n, 1)
+        p = solver.gauss_mean(-(s[:, 0] + s[:, 1]) / 2)
         return dict(shear_strain=ux / self.height, vertical_strain=uy / self.height,
                     shear_stress=solver.boundary_force("top", 0) / w, normal_stress=solver.boundary_force("top", 1) / w,
                     p=p)
@@ -97,7 +106,14 @@ class SimpleShearSpecimen(RectangleSpecimen):
         for bc in self._driven:
             bc.per_step = self.direction * self.shear_per_step * self.height
 
+    def _wall_profile(self, x):
+        """The side walls' share of the top's horizontal increment at the (current) points x: y / the height of
+        the top corner of the wall they lie on (left or right of the specimen's middle)."""
+        left, right = self._corners
+        return x[1] / np.where(x[0] < self.width / 2, left, right)
+
     def control(self, solver):
+        self._corners = (solver.boundary_mean("point:top_left", 1), solver.boundary_mean("point:top_right", 1))
         self._set_direction()
         if self.constant_volume:  # end the step exactly on the strain amplitude
             gamma = self._gamma

@@ -48,7 +48,7 @@ class MultiscaleSolver(Measures):
     """
 
     def __init__(self, msh, boundaries, farm_factory, bcs, loads=(), element=("CG", 1), qdegree=2,
-                 options=None, log=print, platens=()):
+                 options=None, log=print, platens=(), modulus=None):
         self.msh, self.comm = msh, msh.comm
         self.options = options or NewtonOptions()
         self.log = log if self.comm.rank == 0 else (lambda *a, **k: None)
@@ -60,11 +60,15 @@ class MultiscaleSolver(Measures):
         self.du, self.u = fem.Function(self.V, name="increment"), fem.Function(self.V, name="displacement")
         self.ddu = fem.Function(self.V)
         self.dirichlet = DirichletIncrements(self.V, self.boundaries, bcs)
-        # initial stress and tangent: the converged (prepared or resumed) RVEs as they are
+        # initial stress and tangent: the converged (prepared or resumed) RVEs as they are; the modulus (Pa, mean
+        # of D11 and D22: the tangent floor's and the platens' scale) the initial RVEs' unless given (a resumed
+        # run's, saved in its checkpoint, so that it solves as the run it continues)
         stress, tangent = self.farm.converged()
-        local = voigt.mean_normal_stiffness(tangent)
-        self.modulus = self.comm.allreduce(local * len(tangent), op=MPI.SUM) / max(
-            self.comm.allreduce(len(tangent), op=MPI.SUM), 1)  # Pa, mean of D11 and D22
+        if modulus is None:
+            local = voigt.mean_normal_stiffness(tangent)
+            modulus = self.comm.allreduce(local * len(tangent), op=MPI.SUM) / max(
+                self.comm.allreduce(len(tangent), op=MPI.SUM), 1)
+        self.modulus = float(modulus)
         self.forms = mechanics_forms(self.q, self.du, self.boundaries, list(loads), list(platens), self.modulus,
                                      self.boundary_length, extra=self.extra_residual())
         # dem_steps: DEM steps run by all RVEs; dem_steps_needed: those of the accepted evaluations alone
@@ -267,6 +271,14 @@ class MultiscaleSolver(Measures):
         needed = self.timing["dem_steps_needed"] - needed0
         report.dem_work = (self.timing["dem_steps"] - run0) / needed if needed > 0 else float("nan")
         return report
+
+    def gauss_mean(self, values):
+        """The mean of the owned Gauss points' ``values`` ((n,) array) over the whole domain, weighted by each
+        point's current volume (quadrature weight x |det J|: m^2 per unit thickness in 2D, m^3 in 3D), as an
+        integral over the domain divided by its area (volume)."""
+        w = self.q.volumes()
+        total = self.comm.allreduce(float(np.dot(w, values)), op=MPI.SUM)
+        return total / self.comm.allreduce(float(w.sum()), op=MPI.SUM)
 
     def close(self):
         self.farm.close()

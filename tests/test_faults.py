@@ -91,7 +91,8 @@ def test_batch_job_fault_is_retried(tmp_path, clean):
 RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2
     # (with the extrapolated predictor: step 3's predictor needs the increments of steps 1 and 2 from the checkpoint;
     # with the carried relaxation, step 3's first correction needs step 2's first Aitken factor)
-    "single_element": ("single_element", ["--particles", "60", "--steps", "4", "--strain-per-step", "2e-3",
+    # (four steps after the resume: the solver's modulus, the tangent floor's and the platens' scale, is the run's)
+    "single_element": ("single_element", ["--particles", "60", "--steps", "6", "--strain-per-step", "2e-3",
                                           "--no-reference", "--checkpoint-every", "2", "--extrapolation", "0.5",
                                           "--carry-relaxation", "2"]),
     # 3D: eight sphere RVEs in one brick
@@ -165,7 +166,8 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache, case):
             if col not in ("wall_seconds", "correction", "residual"):
                 assert np.allclose(a[col], b[col], rtol=1e-6, atol=1e-12, equal_nan=True), col
         return
-    same(a, b, skip=("wall_seconds", "correction"))
+    assert len(a["step"]) == 7
+    same(a, b, skip=("wall_seconds",))
 
 
 def test_resume_without_checkpoint_is_refused(tmp_path):
