@@ -2,6 +2,7 @@
 import json
 import os
 import sys
+from dataclasses import dataclass
 
 from mpi4py import MPI
 
@@ -16,6 +17,52 @@ from .newton import NewtonOptions, continue_after
 TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation", "carry_relaxation", "max_iter",
               "max_cuts")
 RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
+
+# Load steps and DEM rates beyond these are refused as likely typos (issue 41: ``--strain-per-step 0.9`` ran
+# 187,000 DEM steps per evaluation), unless ALLOW_LARGE_STEPS is given.  The method is measured with load steps of
+# 0.1 to 1 % (benchmarks/README.md, "Where methods fail": 1 % steps into softening already took 25 RVE
+# evaluations per step); the largest step of any demo's defaults is the quick cavity's 3.3 % hoop strain at the
+# cavity wall.  A 5 % step is the quick biaxial test's whole loading at once, in one straight DEM strain path.
+STEP_LIMIT = 0.05  # nominal strain per load step: --strain-per-step, or a displacement per step over its length
+# strain per DEM step (benchmarks/README.md, the speed-accuracy study): 1e-4 is the fastest rate measured, and
+# already too fast (3.0 % q/p off the pure-DEM reference, against 1.2 % at 3e-5); 3e-6, the finest measured,
+# is no closer than 1e-5 (0.74 against 0.64 %), so below a third of it only the DEM steps grow
+DEM_RATE_RANGE = (1e-6, 1e-4)
+ALLOW_LARGE_STEPS = "--allow-large-steps"
+STEP_LIMIT_WHY = ("the method is measured with steps of 0.1 to 1 % (1 % steps into softening took 25 RVE "
+                  "evaluations per step: benchmarks/README.md), so this is most likely a typo")
+
+
+def pct(x):
+    """A fraction as a percentage: 0.05 -> "5 %"."""
+    return f"{100 * x:.3g} %"
+
+
+@dataclass(frozen=True)
+class Increment:
+    """A load step as a demo's options give it, for the step limit: ``option`` the option(s) that set it
+    ("--settlement-per-step", "--inflation/--steps"), ``strain`` its nominal strain, ``given`` the step in the
+    options' own terms ("0.004 m per load step"), ``measure`` what makes it a strain ("of the footing's
+    half-width, 0.05 m"), ``limit`` the limit in the options' own terms ("0.0025 m per load step")."""
+    option: str
+    strain: float
+    given: str
+    measure: str = ""
+    limit: str = ""
+
+
+def displacement_increment(option, per_step, length, measure, given=None, limit=None):
+    """The load step of a prescribed displacement ``per_step`` (m per load step) as a strain: over ``length`` (m),
+    the size of the specimen it strains (``measure``: "the footing's half-width")."""
+    return Increment(option, per_step / length, given or f"{per_step:g} m per load step",
+                     f"of {measure}, {length:g} m", limit or f"{STEP_LIMIT * length:g} m per load step")
+
+
+def displacement_limit_help(length, measure):
+    """The help's words (escaped for argparse) for a displacement per step's limit: "at most 0.0025 m per load
+    step (5 % of the footing's half-width, 0.05 m) unless --allow-large-steps"."""
+    return (f"at most {STEP_LIMIT * length:g} m per load step ({pct(STEP_LIMIT)} of {measure}, {length:g} m) "
+            f"unless {ALLOW_LARGE_STEPS}").replace("%", "%%")
 
 
 def flags(names):
@@ -54,8 +101,11 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--steps", type=int, default=steps, help="load steps")
     if strain is not None:  # (the cavity demo's increments come from --inflation / --steps instead)
         ap.add_argument("--strain-per-step", type=float, default=strain,
-                        help="strain per load step (axial; shear in simple shear)")
-    ap.add_argument("--dem-strain-rate", type=float, default=1e-5, help="largest strain per DEM step")
+                        help=f"strain per load step (axial; shear in simple shear), at most {STEP_LIMIT:g} unless "
+                             f"{ALLOW_LARGE_STEPS}")
+    ap.add_argument("--dem-strain-rate", type=float, default=1e-5,
+                    help=f"largest strain per DEM step, {DEM_RATE_RANGE[0]:g} to {DEM_RATE_RANGE[1]:g} unless "
+                         f"{ALLOW_LARGE_STEPS}")
     ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
     ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
                     help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
@@ -91,6 +141,17 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
     ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
     ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
+    lo, hi = DEM_RATE_RANGE
+    ap.add_argument(ALLOW_LARGE_STEPS, action="store_true",
+                    help=(f"accept load steps above {pct(STEP_LIMIT)} strain (--strain-per-step, or a displacement "
+                          "per step over the length it strains: the footing's half-width, the wall's height, the "
+                          "cavity's radius, the specimen's height) and a --dem-strain-rate outside "
+                          f"{lo:g} to {hi:g}.  Without it they are refused as likely typos: the method is "
+                          "measured with steps of 0.1 to 1 % (benchmarks/README.md; 1 % steps into softening took "
+                          f"25 RVE evaluations per step), a {pct(STEP_LIMIT)} step is the quick biaxial test's "
+                          "whole loading at once, and an RVE evaluation runs the step's strain / --dem-strain-rate "
+                          f"DEM steps; {hi:g} is the fastest DEM rate measured (already 3 % off the pure-DEM "
+                          f"reference), {lo:g} a third of the finest (3e-6, no closer than 1e-5)").replace("%", "%%"))
     ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
                     help="relaxation of the Newton corrections (Aitken / Irons-Tuck) or plain corrections")
     ap.add_argument("--no-predictor", dest="predictor", action="store_false",
@@ -114,6 +175,43 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     return ap
 
 
+def option_value(value):
+    """A value as typed on the command line: 1e-3 -> "0.001", 3e-5 -> "3e-05", [8, 16] -> "8 16"."""
+    if isinstance(value, (list, tuple)):
+        return " ".join(option_value(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def paper_settings(paper, quick):
+    """``--paper``'s defaults as options, each with the quick default it replaces where that differs:
+    "--mesh 8 16 (quick: 2 4), --particles 400 (quick: 100), --dem-strain-rate 3e-05"."""
+    words = []
+    for dest, value in paper.items():
+        word = f"--{dest.replace('_', '-')} {option_value(value)}"
+        if quick.get(dest) is not None and option_value(quick[dest]) != option_value(value):
+            word += f" (quick: {option_value(quick[dest])})"
+        words.append(word)
+    return ", ".join(words)
+
+
+def add_paper_option(ap, paper, argv, what, quick=None):
+    """Add ``--paper`` to the demo's parser ``ap`` (after its other options and quick defaults): the defaults
+    ``paper`` ({destination: value}, the one table of what ``--paper`` changes), applied when ``--paper`` is
+    on the command line ``argv``; options given explicitly still win.  Its help (``what``: the scale in words)
+    lists every value of the table with the quick default it replaces (``quick``: {destination: the value to
+    show} where the parser's default is not it, e.g. None for "computed")."""
+    shown = {dest: ap.get_default(dest) for dest in paper}
+    shown.update(quick or {})
+    text = (f"{what}; sets the defaults {paper_settings(paper, shown)} (options given explicitly still win; "
+            "the others keep their quick defaults)")
+    ap.add_argument("--paper", action="store_true", help=text.replace("%", "%%"))
+    if "--paper" in argv:
+        ap.set_defaults(**paper)
+    return ap
+
+
 def bad_option(name, msg):
     """Exit 2 with ``error: NAME: MSG`` (printed once), before any computation (call it on every rank)."""
     if MPI.COMM_WORLD.rank == 0:
@@ -121,8 +219,12 @@ def bad_option(name, msg):
     sys.exit(2)
 
 
-def validate(args):
+def validate(args, increments=None):
     """Check every option before any computation; exit 2 with a message naming the bad one.
+
+    ``increments``: a demo's load steps other than ``--strain-per-step`` (a displacement per step), a function
+    of the parsed options returning :class:`Increment` s, for the step limit (called once the options it
+    reads are checked, before any YADE process starts: ``--rve``'s summary comes after it).
 
     Decided on rank 0 and broadcast: the checks read the file system (``--out``, ``--rve``, ``--resume``),
     and a rank checking ``--out`` after rank 0 has started to fill it would stop alone (and hang the job
@@ -132,7 +234,7 @@ def validate(args):
     verdict = None
     if comm.rank == 0:
         try:
-            _check(args)
+            _check(args, increments)
             verdict = (0, vars(args))
         except SystemExit as stop:
             verdict = (stop.code, None)
@@ -163,7 +265,42 @@ def abort_job_on_uncaught_exception():
     sys.excepthook = hook
 
 
-def _check(args):
+def check_steps(args, increments=()):
+    """Refuse (exit 2 naming the option) a load step above STEP_LIMIT strain (``--strain-per-step`` and the
+    demo's ``increments``) or a ``--dem-strain-rate`` outside DEM_RATE_RANGE, unless ``--allow-large-steps``.
+
+    Not on a resume: the run continues with its own steps (restored from its config.json), accepted when it
+    started."""
+    if getattr(args, "allow_large_steps", False) or getattr(args, "resume", None):
+        return
+    bad = bad_option
+    rate = args.dem_strain_rate
+    steps = list(increments)
+    if getattr(args, "strain_per_step", None) is not None:
+        steps.insert(0, Increment("--strain-per-step", args.strain_per_step, f"{args.strain_per_step:g} per load step",
+                                  "", f"{STEP_LIMIT:g}"))
+    for inc in steps:
+        if inc.strain > STEP_LIMIT:  # (a negative one is refused by its own check: must be positive)
+            measure = f" ({inc.measure})" if inc.measure else ""
+            bad(inc.option, f"{inc.given} is {pct(inc.strain)} strain{measure}, more than the limit of "
+                            f"{pct(STEP_LIMIT)} per load step ({inc.limit}): about {inc.strain / rate:,.0f} "
+                            f"DEM steps per RVE evaluation at --dem-strain-rate {rate:g}, in one straight strain "
+                            f"path; {STEP_LIMIT_WHY}; {ALLOW_LARGE_STEPS} runs it anyway")
+    lo, hi = DEM_RATE_RANGE
+    if rate > hi:
+        bad("--dem-strain-rate", f"{rate:g} strain per DEM step is more than the limit of {hi:g}, the fastest rate "
+                                 f"measured and already too fast (3 % q/p off the pure-DEM reference, against 1.2 % "
+                                 f"at 3e-5: benchmarks/README.md), so this is most likely a typo; "
+                                 f"{ALLOW_LARGE_STEPS} runs it anyway")
+    if rate < lo:
+        bad("--dem-strain-rate", f"{rate:g} strain per DEM step is less than the limit of {lo:g}: each RVE "
+                                 f"evaluation would run {0.01 / rate:,.0f} DEM steps per 1 % of strain (333 at "
+                                 f"3e-5), and the finest rate measured, 3e-6, is no closer to the pure-DEM "
+                                 f"reference than 1e-5 (benchmarks/README.md), so this is most likely a typo; "
+                                 f"{ALLOW_LARGE_STEPS} runs it anyway")
+
+
+def _check(args, increments=None):
     """The checks of :func:`validate`, on one rank; may complete ``args`` (absolute paths, resumed options)."""
     bad = bad_option
     if args.dim not in (2, 3):
@@ -207,6 +344,7 @@ def _check(args):
         bad("--tangent", f"{args.tangent} needs --backend persistent, not {args.backend}")
     if args.workers is not None and args.workers < 1:
         bad("--workers", f"must be at least 1, got {args.workers}")
+    check_steps(args, increments(args) if increments else ())  # before --rve's summary (a YADE process)
     if args.rve is not None:
         from yade_rve.files import rve_file_problem
         problem = rve_file_problem(args.rve)

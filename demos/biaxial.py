@@ -20,18 +20,15 @@ QUICK_DEM_RATE = 3e-5  # strain per DEM step: as accurate as 1e-5 on the single 
 # checkpoints by wall time (coupling.checkpoint.Policy): one of 512 RVEs writes 512 .xml.bz2 files (~100 s).
 # DEM rate 3e-5 strain per DEM step (the original authors used 1e-5): as accurate on the single element
 # (README, speed and accuracy) and a third of the DEM work, which brings the paper scale within an hour.
-PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain=1e-3, dem_strain_rate=3e-5)
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain_per_step=1e-3, dem_strain_rate=3e-5)
 
 
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
-    ap.add_argument("--paper", action="store_true", help="the original authors' scale (512 RVEs)")
     ap.set_defaults(dem_strain_rate=QUICK_DEM_RATE)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:  # the paper's scale as defaults; options given explicitly still win
-        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"],
-                        strain_per_step=PAPER["strain"],
-                        dem_strain_rate=PAPER["dem_strain_rate"])
+    options.add_paper_option(ap, PAPER, argv, "the original authors' scale (512 RVEs)")
     args = ap.parse_args(argv)
     options.validate(args)
     run_biaxial_with_reference(args, "biaxial compression")

@@ -16,28 +16,41 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import argparse  # noqa: E402
 
+import math  # noqa: E402
+
 from coupling import options, run  # noqa: E402
 from coupling.cavity import CavitySpecimen, cavity_report  # noqa: E402
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)
-PAPER = dict(mesh=[16, 16], particles=400, steps=100)
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[16, 16], particles=400, steps=100, dem_strain_rate=1e-5)
+RADIUS = CavitySpecimen.r_in  # m: a load step's radial displacement over it is the hoop strain at the cavity wall
+
+
+def load_step(args):
+    """The load step (--inflation / --steps) as the hoop strain at the cavity wall, for the step limit."""
+    per_step, most = args.inflation / args.steps, options.STEP_LIMIT * RADIUS
+    return [options.displacement_increment(
+        "--inflation/--steps", per_step, RADIUS, "the cavity's radius",
+        given=f"{per_step:g} m per load step ({args.inflation:g} m in {args.steps} steps)",
+        limit=f"{most:g} m per load step: at least {math.ceil(args.inflation / most)} steps for {args.inflation:g} m")]
 
 
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
-    ap.add_argument("--inflation", type=float, default=0.010, help="final radial displacement of the cavity, m")
+    ap.add_argument("--inflation", type=float, default=0.010,
+                    help="final radial displacement of the cavity, m; --inflation / --steps "
+                         + options.displacement_limit_help(RADIUS, "the cavity's radius"))
     ap.add_argument("--grading", type=float, default=None,
                     help="outer / inner radial element size (default: logarithmic spacing)")
     ap.add_argument("--element", default="S2", choices=["S2", "CG2"],
                     help="eight-node serendipity (2 x 2 Gauss points) or nine-node Lagrange (3 x 3)")
-    ap.add_argument("--paper", action="store_true", help="16 x 16 elements of 400-disc RVEs, 100 steps")
     ap.set_defaults(dem_strain_rate=QUICK_DEM_RATE)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"], dem_strain_rate=1e-5)
+    options.add_paper_option(ap, PAPER, argv, "16 x 16 elements of 400-disc RVEs, 100 steps")
     args = ap.parse_args(argv)
-    options.validate(args)
+    options.validate(args, increments=load_step)
     if not 0 < args.inflation < 0.05:
         options.bad_option("--inflation", f"must be between 0 and 0.05 m, got {args.inflation}")
     if args.grading is not None and not args.grading > 0:

@@ -21,7 +21,8 @@ from coupling import options, run  # noqa: E402
 from coupling.simple_shear import SimpleShearSpecimen, cyclic_report  # noqa: E402
 
 QUICK = dict(mesh=[3, 2], particles=100, steps=1000, strain=4e-3, rtol=1e-2)
-PAPER = dict(mesh=[15, 10], particles=400, strain=1e-3)
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[15, 10], particles=400, strain_per_step=1e-3)
 
 
 def main(argv=None):
@@ -31,10 +32,8 @@ def main(argv=None):
     ap.add_argument("--constant-volume", action="store_true", help="strain-controlled, top held: liquefaction")
     ap.add_argument("--strain-amplitude", type=float, default=0.02, help="shear strain amplitude (constant volume)")
     ap.add_argument("--single-element", action="store_true", help="one element, against the pure-DEM test")
-    ap.add_argument("--paper", action="store_true", help="the paper's 15 x 10 mesh of 400-disc RVEs")
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], strain_per_step=PAPER["strain"])
+    options.add_paper_option(ap, PAPER, argv, "the paper's 15 x 10 mesh of 400-disc RVEs")
     if "--single-element" in argv:
         ap.set_defaults(mesh=[1, 1])
     args = ap.parse_args(argv)

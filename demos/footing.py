@@ -24,24 +24,33 @@ from coupling.mesh_files import MeshError  # noqa: E402
 QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 QUICK_SIZES = (0.025, 0.15)   # m: element size at the footing and far from it
 PAPER_SIZES = (0.005, 0.025)  # 2406 six-node triangles (measured), the authors' footing.msh has 2500
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh_size=list(PAPER_SIZES), steps=58, settlement_per_step=2.5e-4, particles=400, rtol=1e-2)
+HALF_WIDTH = FootingSpecimen.half_width  # m: the settlement per step over it is the load step's strain
+
+
+def load_step(args):
+    """The load step (--settlement-per-step) as a strain, over the footing's half-width, for the step limit."""
+    return [options.displacement_increment("--settlement-per-step", args.settlement_per_step, HALF_WIDTH,
+                                           "the footing's half-width")]
 
 
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
-    ap.add_argument("--settlement-per-step", type=float, default=5e-4, help="footing displacement per step, m")
+    ap.add_argument("--settlement-per-step", type=float, default=5e-4,
+                    help="footing displacement per step, m, "
+                         + options.displacement_limit_help(HALF_WIDTH, "the footing's half-width"))
     ap.add_argument("--mesh-size", type=float, nargs=2, default=None, metavar=("AT_FOOTING", "FAR"),
                     help=f"gmsh element sizes, m (default {QUICK_SIZES[0]} {QUICK_SIZES[1]})")
     ap.add_argument("--mesh-file", default=None, help="a Gmsh .msh instead (physical groups bottom, right, "
                                                       "surface, footing, left)")
-    ap.add_argument("--paper", action="store_true", help="the authors' mesh size and 58 steps of 0.25 mm")
     ap.set_defaults(pressure=2e4, dem_strain_rate=3e-5)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        ap.set_defaults(mesh_size=list(PAPER_SIZES), steps=58, settlement_per_step=2.5e-4, particles=400,
-                        rtol=1e-2)
+    options.add_paper_option(ap, PAPER, argv, "the authors' mesh size and 58 steps of 0.25 mm",
+                             quick=dict(mesh_size=list(QUICK_SIZES)))
     args = ap.parse_args(argv)
     args.mesh = [1, 1]  # the mesh comes from gmsh (--mesh-size, --mesh-file)
-    options.validate(args)
+    options.validate(args, increments=load_step)
     if not 0 < args.settlement_per_step < 0.01:
         options.bad_option("--settlement-per-step", f"must be between 0 and 0.01 m, got {args.settlement_per_step}")
     sizes = args.mesh_size or QUICK_SIZES

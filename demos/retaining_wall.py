@@ -25,23 +25,30 @@ from coupling import options, run  # noqa: E402
 from coupling.retaining_wall import MODES, RetainingWallSpecimen, wall_report  # noqa: E402
 
 QUICK = dict(mesh=[8, 4], particles=100, steps=40, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[40, 20], steps=100, particles=400, rtol=3e-2)  # rtol: the 400-disc RVEs stall near 3e-2 at 20 kPa
+WALL_HEIGHT = RetainingWallSpecimen.wall_height  # m: the wall's displacement per step over it is the step's strain
+
+
+def load_step(args):
+    """The load step (--wall-per-step) as a strain, over the wall's height, for the step limit."""
+    return [options.displacement_increment("--wall-per-step", args.wall_per_step, WALL_HEIGHT, "the wall's height")]
 
 
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.add_argument("--mode", choices=MODES + ("both",), default="both",
                     help="active (wall away from the soil), passive (towards it), or both (two runs)")
-    ap.add_argument("--wall-per-step", type=float, default=1.7e-4, help="wall displacement per step, m")
-    ap.add_argument("--paper", action="store_true", help="the authors' 40 x 20 mesh and 100 steps, 400-disc RVEs")
+    ap.add_argument("--wall-per-step", type=float, default=1.7e-4,
+                    help="wall displacement per step, m, "
+                         + options.displacement_limit_help(WALL_HEIGHT, "the wall's height"))
     ap.set_defaults(pressure=2e4, dem_strain_rate=3e-5)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        # rtol: the 400-disc RVEs stall near 3e-2 at 20 kPa
-        ap.set_defaults(mesh=[40, 20], steps=100, particles=400, rtol=3e-2)
+    options.add_paper_option(ap, PAPER, argv, "the authors' 40 x 20 mesh and 100 steps, 400-disc RVEs")
     args = ap.parse_args(argv)
     if args.mode == "both" and args.resume:
         options.bad_option("--resume", "resumes one run: --mode active --resume OUT/active (or passive)")
-    options.validate(args)
+    options.validate(args, increments=load_step)
     if not 0 < args.wall_per_step < 0.01:
         options.bad_option("--wall-per-step", f"must be between 0 and 0.01 m, got {args.wall_per_step}")
     if args.mesh[1] < 2:

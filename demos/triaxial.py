@@ -20,19 +20,17 @@ from coupling.triaxial import run_triaxial_with_reference  # noqa: E402
 
 # 500 spheres: 5 % seed-to-seed q/p scatter (README)
 QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)
-PAPER = dict(mesh=[8, 8, 16], particles=1000, steps=100, strain=1e-3, element="H20")
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[8, 8, 16], particles=1000, steps=100, strain_per_step=1e-3, element="H20")
 
 
 def main(argv=None):
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), dim=3, **QUICK)
     ap.add_argument("--element", default="H8", choices=["H8", "H20"],
                     help="8-node bricks (2 x 2 x 2 Gauss points) or 20-node serendipity bricks (the same rule)")
-    ap.add_argument("--paper", action="store_true", help="the original authors' scale (8192 RVEs)")
     ap.set_defaults(no_reference=True, dem_strain_rate=3e-5)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        ap.set_defaults(mesh=PAPER["mesh"], particles=PAPER["particles"], steps=PAPER["steps"],
-                        strain_per_step=PAPER["strain"], element=PAPER["element"])
+    options.add_paper_option(ap, PAPER, argv, "the original authors' scale (8192 RVEs)")
     args = ap.parse_args(argv)
     options.validate(args)
     run_triaxial_with_reference(args, "rough-ended triaxial compression", rough=True)

@@ -26,6 +26,18 @@ from coupling.undrained import SaturatedBiaxialSpecimen, against_undrained_refer
 QUICK = dict(mesh=[2, 4], particles=400, steps=40, strain=None, rtol=3e-3)  # rtol: the force residual stalls
 # near 1e-3 past 1.5 % strain here (the 400-disc RVEs' stress noise; the fluid residual is then below 1e-4)
 BOUNDARIES = ("left", "right", "bottom", "top")
+# --paper's defaults, {option destination: value}: what it sets, and what its help lists
+PAPER = dict(mesh=[8, 16], steps=400, time_step=0.1, rtol=1e-2)
+HEIGHT = SaturatedBiaxialSpecimen.height  # m: the top's displacement per step over it is the step's axial strain
+
+
+def load_step(args):
+    """The load step (--axial-rate x --time-step) as the axial strain, for the step limit."""
+    per_step, most = args.axial_rate * args.time_step, options.STEP_LIMIT * HEIGHT
+    return [options.displacement_increment(
+        "--axial-rate/--time-step", per_step, HEIGHT, "the specimen's height",
+        given=f"{args.axial_rate:g} m/s x {args.time_step:g} s = {per_step:g} m per load step",
+        limit=f"{most:g} m per load step: --time-step at most {most / args.axial_rate:g} s at this rate")]
 
 
 def fluid_of(args):
@@ -43,15 +55,15 @@ def main(argv=None):
                     help="Kozeny-Carman prefactor d^2/(180 mu), m^2/(Pa s) (default: d = 1 mm, water); with "
                          "--constant-permeability the conductivity k/mu itself")
     ap.add_argument("--constant-permeability", action="store_true", help="no Kozeny-Carman porosity factor")
-    ap.add_argument("--time-step", type=float, default=1.0, help="s per load step (--paper: 0.1)")
-    ap.add_argument("--axial-rate", type=float, default=1e-4, help="top platen's speed, m/s (compression)")
+    ap.add_argument("--time-step", type=float, default=1.0, help=f"s per load step (--paper: {PAPER['time_step']:g})")
+    ap.add_argument("--axial-rate", type=float, default=1e-4,
+                    help="top platen's speed, m/s (compression); --axial-rate x --time-step "
+                         + options.displacement_limit_help(HEIGHT, "the specimen's height"))
     ap.add_argument("--drained", nargs="*", default=[], metavar="BOUNDARY",
                     help=f"boundaries where the pore pressure is held ({', '.join(BOUNDARIES)}); default none")
-    ap.add_argument("--paper", action="store_true", help="the authors' 8 x 16 mesh, 400 steps of 0.1 s")
     ap.set_defaults(pressure=2e5)
     argv = sys.argv[1:] if argv is None else argv
-    if "--paper" in argv:
-        ap.set_defaults(mesh=[8, 16], steps=400, time_step=0.1, rtol=1e-2)
+    options.add_paper_option(ap, PAPER, argv, "the authors' 8 x 16 mesh, 400 steps of 0.1 s")
     args = ap.parse_args(argv)
     for problem in fluid_of(args).problems(BOUNDARIES):
         options.bad_option(problem.split(" ", 1)[0], problem.split(" ", 1)[1])
@@ -61,7 +73,7 @@ def main(argv=None):
         options.bad_option("--pressure", f"the total confining pressure {args.pressure} Pa must exceed the pore "
                                          f"pressure {args.pore_pressure} Pa (the RVEs' effective pressure)")
     args.rve_pressure = args.pressure - args.pore_pressure  # the RVEs are prepared at the effective pressure
-    options.validate(args)  # (a resumed run's own options are restored here)
+    options.validate(args, increments=load_step)  # (a resumed run's own options are restored here)
     spec = SaturatedBiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure, fluid=fluid_of(args))
     spec.strain_per_step = args.axial_rate * args.time_step / spec.height
     title = "saturated biaxial test, " + ("drained at " + ", ".join(args.drained) if args.drained else "undrained")
