@@ -149,6 +149,33 @@ class Measures:
             pushes[(where, component)] = push
         return self.virtual_work(pushes[(where, component)])
 
+    def boundary_traction(self, where, component):
+        """The resultant (N/m) in ``component`` of the force that the cells along boundary ``where`` (those with a
+        facet on it) exert on its dofs: the residual of those cells alone, worked on a unit displacement of its
+        dofs.  On a Dirichlet boundary it is the integral of the traction on it (the consistent nodal forces),
+        as :meth:`boundary_reaction` is but for its end nodes: a node it shares with another prescribed
+        boundary (a wall's foot on a fixed base) gets no share of the other boundary's cells."""
+        cached = self.__dict__.setdefault("_tractions", {})
+        if (where, component) not in cached:
+            import ufl
+            from dolfinx import fem
+            msh = self.V.mesh
+            tdim = msh.topology.dim
+            msh.topology.create_connectivity(tdim - 1, tdim)
+            f2c = msh.topology.connectivity(tdim - 1, tdim)
+            along = fem.Function(fem.FunctionSpace(msh, ("DG", 0)))
+            facets = self.boundaries.facets[where]
+            cells = np.unique(np.concatenate([f2c.links(f) for f in facets])) if len(facets) else []
+            along.x.array[cells] = 1.0
+            along.x.scatter_forward()
+            push = fem.Function(self.V)
+            push.x.array[self.boundaries.dofs(where, self.V.sub(component))] = 1.0
+            v = ufl.TestFunction(self.V)
+            restricted = ufl.replace(self.forms.residual_ufl, {v: along * v})
+            cached[(where, component)] = (fem.form(restricted), push)
+        form, push = cached[(where, component)]
+        return self.configuration.virtual_work(form, push)
+
     def boundary_mean(self, where, component):
         """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""
         return self.configuration.boundary_mean(where, component)

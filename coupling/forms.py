@@ -24,6 +24,7 @@ class MechanicsForms:
     jacobian: object        # compiled dR/du (with the material tangent)
     internal: object        # compiled int P : grad v (reactions, force scale)
     external: object = None  # compiled loads (force scale), None without loads
+    residual_ufl: object = None  # the residual's UFL form (for measures restricted to some cells)
 
 
 def mechanics_forms(q, du, boundaries, loads, platens, modulus, length_of, extra=None):
@@ -69,7 +70,7 @@ def mechanics_forms(q, du, boundaries, loads, platens, modulus, length_of, extra
         residual -= ext
     return MechanicsForms(residual=fem.form(residual) if (loads or platens or extra is not None) else f_int,
                           jacobian=fem.form(stiff),
-                          internal=f_int, external=fem.form(ext) if loads else None)
+                          internal=f_int, external=fem.form(ext) if loads else None, residual_ufl=residual)
 
 
 class LinearizedProblem:

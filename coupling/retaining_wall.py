@@ -95,7 +95,9 @@ class RetainingWallSpecimen(Specimen):
         state."""
         disp = solver.boundary_mean("wall", 0) - self.width
         length = solver.boundary_length("wall")
-        pressure = -solver.boundary_reaction("wall", 0) / length  # the residual's work on the wall's dofs
+        # the traction of the backfill on the wall (its cells' residual on the wall's dofs): the cell below the foot,
+        # between the fixed base and the moving foot, pushes on the foot's node too, but not on the wall
+        pressure = -solver.boundary_traction("wall", 0) / length
         return dict(wall_displacement=disp, displacement_ratio=disp / self.wall_height, earth_pressure=pressure,
                     earth_pressure_coefficient=pressure / self.surcharge, wall_length=length,
                     wall_shear_force=solver.boundary_force("wall", 1))
