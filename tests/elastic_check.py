@@ -3,17 +3,22 @@
 Usage: elastic_check.py CHECK [FAMILY DEGREE QDEGREE]  (default CG 1 2: Q1 with 2x2 Gauss points)
 
 * ``biaxial``: 3 steps of the homogeneous biaxial test (smooth platens, follower side pressure): the
-  measured lateral strain and top force against the closed form (below);
+  measured lateral strain and top force, and the Cauchy stress at every Gauss point (sxx = -p, syy, sxy = 0),
+  against the closed form (below);
 * ``rotation``: a pre-stressed block turned rigidly by 30 degrees in 10 steps (bottom edge prescribed,
   the other edges under their pressures, which turn with them): Cauchy stress, displacement, residuals;
 * ``triaxial``: 3 steps of the homogeneous 3D triaxial test (a 2 x 2 x 3 box of hexahedra, smooth platens,
-  follower pressure on the four sides): lateral strain and axial stress against the closed form
-  ex = ey = -nu ez (Hencky), szz = -p + E ez;
+  follower pressure on the four sides): lateral strain, axial stress and the Cauchy stress at every Gauss
+  point against the closed form ex = ey = -nu ez (Hencky), sxx = syy = -p, szz = -p + E ez, no shear;
 * ``follow``: the eight-node (2D) and 20-node (3D) specimens' meshes moved by a quadratic displacement that
   bulges one side (u_x = a x y (H - y) / H^2; 3D: u_z = a z x (W - x) / W^2): the moved mesh's area (volume)
   against the closed form W H (1 + a / 6);
 * ``cuts``: one step of 60 % compression, whose first iterate (max|dH| = 0.6) must fail and cut the step:
-  the accumulated deviatoric strain against the sum over the two sub-steps.
+  the accumulated deviatoric strain against the sum over the two sub-steps;
+* ``undrained``: 3 steps of the saturated biaxial specimen (u-p solver, eight-node quadrilaterals, Q1 pore
+  pressure, impermeable all round) on a 2 x 3 mesh: lateral strain, pore pressure (area mean and every
+  pressure dof) and every Gauss point's effective stress against the undrained closed form of the
+  homogeneous sample (:func:`undrained_closed_form`), whose skeleton and fluid stiffness are alike.
 
 Closed form: the test double, pre-stressed to -p I, gives sigma = -p I + C log(U) along a coaxial path,
 so with the side pressure p on the current faces the Hencky strains satisfy (lam + 2 mu) ex + lam ey = 0,
@@ -52,6 +57,14 @@ def lateral_closed_form(ey, p):
     return ex, -p + LAM * ex + (LAM + 2 * MU) * ey
 
 
+def gauss_point_error(solver, exact):
+    """Largest |stress - exact| (Pa) over every Gauss point (all ranks) and Voigt component of the converged
+    Cauchy stress that the material holds: the homogeneous closed form ``exact`` (Voigt) is a pointwise
+    statement that the boundary forces alone (resultants) do not make."""
+    local = np.abs(solver.stress_conv - np.asarray(exact)).max(initial=0.0)
+    return comm.allreduce(float(local), op=MPI.MAX)
+
+
 def gathered(a):
     parts = comm.gather(np.asarray(a), root=0)
     return np.concatenate(parts).tolist() if comm.rank == 0 else None
@@ -71,7 +84,7 @@ def biaxial():
         rows.append(dict(iterations=rep.iterations, residual=rep.residual, axial=r["axial_strain"],
                          lateral=r["lateral_strain"], lateral_exact=np.expm1(ex),
                          top=solver.boundary_force("top", 1), top_exact=syy * spec.width * np.exp(ex),
-                         sxx=r["sxx"], syy=r["syy"], syy_exact=syy))
+                         syy_exact=syy, gp_stress_err=gauss_point_error(solver, [-spec.pressure, syy, 0.0])))
     gps = gathered(np.column_stack([solver.q.gps, solver.q.coordinates()]))
     solver.close()
     return dict(rows=rows, nq=solver.q.nq, gps=gps)
@@ -131,6 +144,64 @@ def cuts():
     return out
 
 
+def undrained_closed_form(ey, p_total, p0, storage):
+    """The homogeneous undrained biaxial state after each step of the axial Hencky strains ``ey`` (cumulative,
+    one per step) from the effective pre-stress -(p_total - p0) I at pore pressure p0 (Pa), fluid storage
+    ``storage`` = n / K_f (1/Pa): [(lateral Hencky strain ex, pore pressure p), ...].
+
+    Each step k is one backward-Euler step of the fluid without flow (uniform p), S (p_k - p_(k-1)) + J_k - 1 = 0
+    with J_k the step's area ratio, and the total lateral stress holds the side pressure on the current faces,
+    sxx' - p = -p_total, with the double's sxx' = -(p_total - p0) + (lam + 2 mu) ex + lam ey: one scalar
+    equation for ex per step (solved here by bisection, no FEM)."""
+    from scipy.optimize import brentq
+    out, ex_prev, ey_prev, p = [], 0.0, 0.0, p0
+    for e in ey:
+        def lateral(ex):
+            area = np.exp(ex - ex_prev + e - ey_prev)
+            return (LAM + 2 * MU) * ex + LAM * e - (p - (area - 1) / storage - p0)
+        ex = brentq(lateral, -1.0 * abs(e) - 1e-3, 1.0 * abs(e) + 1e-3, xtol=1e-15, rtol=1e-15)
+        p -= (np.exp(ex - ex_prev + e - ey_prev) - 1) / storage
+        out.append((ex, p))
+        ex_prev, ey_prev = ex, e
+    return out
+
+
+def undrained():
+    from coupling.porous import PoreFluid
+    from coupling.undrained import SaturatedBiaxialSpecimen
+    p_total, p0, n, k_f = 2e5, 1e5, 0.3, 3e6  # K_f / n = 1e7 Pa, between lam and lam + 2 mu of the skeleton
+    fluid = PoreFluid(pore_pressure=p0, bulk_modulus=k_f, permeability=1e-8, time_step=1.0, kozeny_carman=False,
+                      porosity=n)
+    spec = SaturatedBiaxialSpecimen(nx=2, ny=3, pressure=p_total, strain_per_step=1e-3, fluid=fluid)
+    solver_class, extra = spec.solver
+    s0 = -(p_total - p0)
+    solver = solver_class(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, E, NU, (s0, s0, 0.0)),
+                          spec.dirichlet(), spec.loads(), element=spec.element, qdegree=spec.qdegree,
+                          options=NewtonOptions(rtol=1e-11, utol=1e-9, max_iter=40, predictor=False),
+                          log=lambda *a, **k: None, **extra)
+    measured = []
+    for _ in range(3):
+        rep = solver.step()
+        r = spec.response(solver)
+        pw = solver.p.x.array[: solver._owned_p]
+        measured.append((rep, r, comm.allreduce(float(pw.max(initial=-np.inf)), op=MPI.MAX),
+                         comm.allreduce(float(pw.min(initial=np.inf)), op=MPI.MIN),
+                         solver.stress_conv.copy()))
+    exact = undrained_closed_form([np.log(1 + r["axial_strain"]) for _, r, *_ in measured], p_total, p0, n / k_f)
+    rows = []
+    for (rep, r, p_max, p_min, stress), (ex, p) in zip(measured, exact):
+        ey = np.log(1 + r["axial_strain"])
+        sxx, syy = s0 + (LAM + 2 * MU) * ex + LAM * ey, s0 + LAM * ex + (LAM + 2 * MU) * ey
+        gp = comm.allreduce(float(np.abs(stress - np.array([sxx, syy, 0.0])).max(initial=0.0)), op=MPI.MAX)
+        rows.append(dict(iterations=rep.iterations, residual=rep.residual, axial=r["axial_strain"],
+                         lateral=r["lateral_strain"], lateral_exact=float(np.expm1(ex)),
+                         drained_lateral=float(np.expm1(-LAM * ey / (LAM + 2 * MU))),
+                         pore_pressure=r["pore_pressure"], pore_pressure_max=p_max, pore_pressure_min=p_min,
+                         pore_pressure_exact=float(p), gp_stress_err=gp))
+    solver.close()
+    return dict(rows=rows)
+
+
 def triaxial():
     from coupling.triaxial import TriaxialSpecimen
     p = 2e4
@@ -147,8 +218,9 @@ def triaxial():
         ez = np.log(1 + r["axial_strain"])
         rows.append(dict(iterations=rep.iterations, residual=rep.residual, axial=r["axial_strain"],
                          lateral=r["lateral_strain"], lateral_exact=np.expm1(-NU * ez),
-                         szz=r["szz"], szz_exact=-p + E * ez, sxx=r["sxx"], syy=r["syy"],
-                         volumetric=r["volumetric_strain"], volumetric_exact=np.expm1((1 - 2 * NU) * ez)))
+                         szz=r["szz"], szz_exact=-p + E * ez,
+                         volumetric=r["volumetric_strain"], volumetric_exact=np.expm1((1 - 2 * NU) * ez),
+                         gp_stress_err=gauss_point_error(solver, [-p, -p, -p + E * ez, 0.0, 0.0, 0.0])))
     solver.close()
     return dict(rows=rows, nq=solver.q.nq, n=comm.allreduce(solver.q.n, op=MPI.SUM))
 
@@ -180,6 +252,7 @@ def follow():
     return out
 
 
-result = {"follow": follow, "biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial}[check]()
+result = {"follow": follow, "biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial,
+          "undrained": undrained}[check]()
 if comm.rank == 0:
     print("RESULT " + json.dumps(result))

@@ -75,6 +75,22 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
     srr = (lam + 2 * mu) * dudr + lam * u_c / R_IN
     resp = spec.response(solver)
     assert abs(resp["cavity_pressure"] - (-srr)) < 0.02 * abs(srr), (resp, srr)
+    # the localisation indicator, the largest ring ratio of max / median deviatoric increment: 1 for the Lame
+    # solution, whose increments depend on the radius alone (Gauss points grouped otherwise, e.g. by their other
+    # reference coordinate, mix radii: 1.16 and 1.24 here); a step with the same increments but one Gauss
+    # point's tripled: 3, the flag set from that step; a diffuse step after it: 1 again, the flag kept
+    first_ring = np.flatnonzero(solver.q.gps[:, 0] // spec.nt == 0)
+    inc = solver.acc_dev.copy()
+    tripled = inc.copy()
+    tripled[first_ring[0]] *= 3
+    rows = []
+    for k, acc in enumerate((inc, inc + tripled, 2 * inc + tripled), start=1):
+        rows.append(dict(step=k, inflation=0.0, differential_pressure=0.0))
+        spec.accepted(solver, rows[-1], acc)
+        rows[-1]["line"] = spec.summary(rows[-1])
+    assert np.allclose([r["localisation_ratio"] for r in rows], [1, 3, 1], rtol=0, atol=1e-3), rows
+    assert [r["localised"] for r in rows] == [0, 1, 1], rows
+    assert ["localised since step 2" in r["line"] for r in rows] == [False, True, True], rows
     solver.close()
 
 
@@ -82,16 +98,12 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
 def test_short_multiscale_cavity_run(tmp_path, cache):
     from yade_rve.files import read_csv
     out = tmp_path / "cavity"
-    log = run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
-                 "--steps", 3, "--inflation", 0.0006, timeout=900)
+    run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
+           "--steps", 3, "--inflation", 0.0006, timeout=900)
     r = read_csv(out / "response.csv")
-    # the localisation flag follows the ring ratio: set from the first step whose ratio exceeds 2
     ratio = r["localisation_ratio"]
     assert ratio[0] == 1.0 and np.all(np.isfinite(ratio)) and np.all(ratio >= 1.0)
-    flag = np.maximum.accumulate(ratio > 2.0).astype(float)
-    assert np.array_equal(r["localised"], flag)
-    if flag.any():
-        assert f"localised since step {int(r['step'][np.argmax(flag)])}" in log
+    # (the localisation flag is checked against hand-made fields in test_elastic_solver_reproduces_lame)
     # starts at the outer pressure (differential zero) and rises as the cavity is pushed out
     assert abs(r["differential_pressure"][0]) < 0.02 * 1e5
     assert np.all(np.diff(r["differential_pressure"]) > 0) and r["differential_pressure"][-1] > 0.05e5

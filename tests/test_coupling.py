@@ -26,7 +26,9 @@ def _closed_form_holds(r):
         assert row["residual"] < 1e-10
         assert abs(row["lateral"] - row["lateral_exact"]) < 1e-9 * abs(row["lateral_exact"])
         assert abs(row["top"] - row["top_exact"]) < 1e-9 * abs(row["top_exact"])
-        assert abs(row["sxx"] + 2e4) < 1e-9 * 2e4  # the follower side pressure, on the current faces
+        # every Gauss point's stress is the closed form's (sxx = -p, syy, no shear): a pointwise check of the
+        # homogeneous state (the side's force / height is the applied pressure at any converged state)
+        assert row["gp_stress_err"] < 1e-9 * 2e4, row
 
 
 def test_homogeneous_biaxial_matches_the_closed_form_on_1_and_2_ranks(elastic_runs):
@@ -43,7 +45,7 @@ def _triaxial_closed_form_holds(r):
         assert row["residual"] < 1e-10
         for k in ("lateral", "szz", "volumetric"):
             assert abs(row[k] - row[k + "_exact"]) < 1e-9 * abs(row[k + "_exact"]), k
-        assert abs(row["sxx"] + 2e4) < 1e-9 * 2e4 and abs(row["syy"] + 2e4) < 1e-9 * 2e4
+        assert row["gp_stress_err"] < 1e-9 * 2e4, row  # sxx = syy = -p, szz, no shear at every Gauss point
 
 
 def test_homogeneous_triaxial_3d_matches_the_closed_form_on_1_and_2_ranks():
@@ -113,6 +115,15 @@ def test_gauss_point_ids_stable_across_rank_counts(elastic_runs):
     assert again == serial
 
 
+def cell_stress(path):
+    """The cells' Cauchy stress tensors of every step of fields.xdmf as meshio reads it, (steps, cells, 9): xx, xy,
+    xz, yx, ... (Pa)."""
+    import meshio
+    with meshio.xdmf.TimeSeriesReader(str(path)) as reader:
+        reader.read_points_cells()
+        return np.array([reader.read_data(k)[2]["stress"][0] for k in range(reader.num_steps)])
+
+
 def demo(script, out, *opts, check=True, mpi=0):
     return run_py(ROOT / "demos" / script, "--out", out, "--overwrite", *opts, check=check, mpi=mpi)
 
@@ -132,7 +143,10 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
     assert list(r["step"]) == [0, 1, 2, 3]
     assert np.all(r["iterations"][1:] >= 1) and np.all(r["residual"][1:] < 1e-3)
     assert np.allclose(r["axial_strain"], [0, -2e-3, -4e-3, -6e-3], atol=1e-12)
-    assert np.all(np.abs(r["sxx"] + 1e5) < 0.01e5)                 # lateral pressure held
+    # the lateral pressure reaches the RVEs: their own stress (fields.xdmf, the element's mean over its Gauss
+    # points, written from the farm's answers) has sxx = -1e5 within 1 % at every step (response.csv's sxx, the
+    # side's force over its height, is the applied pressure at any converged state)
+    assert np.all(np.abs(cell_stress(out / "fields.xdmf")[:, :, 0] + 1e5) < 0.01e5)
     assert np.all(np.diff(-r["syy"]) > 0)                           # compression hardens
     assert np.all((r["void_ratio"][1:] > 0.1) & (r["void_ratio"][1:] < 0.4))
     for k in (1, 2, 3):                                             # committed states, one per Gauss point
@@ -459,7 +473,7 @@ def test_rough_triaxial_3d_runs_and_writes_hexahedral_fields(tmp_path, cache, el
     assert "2 x 2 x 3 elements, 100-sphere RVEs" in log
     r = read_csv(out / "response.csv")
     assert np.allclose(r["axial_strain"], [0, -2e-3, -4e-3, -6e-3], atol=1e-12)
-    assert np.all(r["sxx"] == -1e5) and np.all(r["q"][1:] > 0.5 * r["p"][1:])   # confined; sheared
+    assert np.all(r["q"][1:] > 0.5 * r["p"][1:])   # sheared (rough platens: sxx in response.csv is the applied -1e5)
     check_one_dataset_per_step(out / "fields.xdmf", cell_type, 12, [0.0, 1.0, 2.0, 3.0])
     ms, pv = fields_as_read(out / "fields.xdmf")
     x, u = ms["points"], ms["steps"][-1][1]["displacement"]

@@ -1,5 +1,6 @@
-"""The u-p (saturated) problem: Terzaghi's consolidation against the series solution, the undrained and
-drained limits of a single element against pure DEM and the drained run, MPI, bad input."""
+"""The u-p (saturated) problem: Terzaghi's consolidation against the series solution, a homogeneous undrained
+elastic sample against its closed form, the undrained and drained limits of a single element against pure DEM
+and the drained run, MPI, bad input."""
 import json
 import subprocess
 
@@ -22,6 +23,27 @@ def test_terzaghi_consolidation_matches_the_series_solution():
     for (ep, es), (cp, cs) in zip(fine["errors"], coarse["errors"]):
         assert ep < 0.01 and es < 0.01, fine["errors"]
         assert ep < cp and es < cs, (fine["errors"], coarse["errors"])
+
+
+def test_undrained_elastic_sample_matches_the_closed_form():
+    """The saturated biaxial specimen (2 x 3 eight-node elements, Q1 pore pressure, impermeable) on the elastic
+    double, three steps of 0.1 % compression with the fluid as stiff as the skeleton (K_f / n = 1e7 Pa): the
+    lateral strain, the pore pressure (its area mean and every pressure dof) and every Gauss point's effective
+    stress are the homogeneous undrained state's (tests/elastic_check.py: the side pressure held in total stress
+    and the fluid's storage, solved for the lateral strain without the FEM) to 1e-9; the drained state, 36 %
+    less lateral strain here, is far from it."""
+    out = run_py(ROOT / "tests" / "elastic_check.py", "undrained", timeout=600)
+    rows = json.loads([line for line in out.splitlines() if line.startswith("RESULT ")][-1][7:])["rows"]
+    p0 = 1e5
+    for row in rows:
+        assert row["residual"] < 1e-10, row
+        assert abs(row["lateral"] - row["lateral_exact"]) < 1e-9 * abs(row["lateral_exact"]), row
+        excess = row["pore_pressure_exact"] - p0
+        for k in ("pore_pressure", "pore_pressure_max", "pore_pressure_min"):
+            assert abs(row[k] - row["pore_pressure_exact"]) < 1e-9 * abs(excess), (k, row)
+        assert row["gp_stress_err"] < 1e-9 * 1e5, row  # Pa, against the effective pressure 1e5 Pa
+        assert abs(row["lateral_exact"] - row["drained_lateral"]) > 0.2 * abs(row["lateral_exact"])  # told apart
+    assert rows[-1]["pore_pressure_exact"] - p0 > 5e3  # compressed undrained: the pore pressure rises
 
 
 def test_two_ranks_give_the_serial_consolidation():
@@ -60,13 +82,8 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
     dq, dp, du = undrained_deviations(ms, ref)
     assert dq < 0.03 and dp < 0.03 and du < 0.03, (dq, dp, du)
     assert ms["excess_pore_pressure"].max() > 2e4 and ms["excess_pore_pressure"][-1] < 0  # contracts, dilates
-    # the mesh's area is the material's volume: the fluid's compression, n dp / K_f summed over the steps (n from
-    # the RVEs' void ratio); 1e-8 measured (before the eight-node mesh had curved edges: 8e-5, its bulging lost)
-    from coupling.porous import PoreFluid, porosity
-    n = porosity(ms["void_ratio"])
-    fluid_strain = np.concatenate([[0.0], -np.cumsum(0.5 * (n[1:] + n[:-1]) * np.diff(ms["pore_pressure"]))])
-    fluid_strain /= PoreFluid.bulk_modulus
-    assert np.abs(ms["volumetric_strain"] - fluid_strain).max() < 1e-6
+    # (the u-p solve itself is checked against closed forms on the elastic double: Terzaghi's consolidation and
+    # test_undrained_elastic_sample_matches_the_closed_form)
 
 
 @pytest.mark.slow
