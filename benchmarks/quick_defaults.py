@@ -37,15 +37,16 @@ RUN_HEADER = re.compile(r"^.+: .+ elements, .+ RVEs, backend ")  # "biaxial comp
 
 def result_lines(log):
     """The lines a demo prints about its results (the comparison with pure DEM, the bearing pressure, the earth
-    pressures...): the unindented lines after its first converged load step, without the "done in" lines, the
-    header of a second run (the retaining wall's passive one) and the form compiler's log (a cold JIT cache).
-    (The comparison runs while the pictures render, so it may come before its run's "done in".)"""
+    pressures...): the unindented lines after its first load step's line, without the step lines, the runs'
+    summaries' first lines (their details are indented), the header of a second run (the retaining wall's
+    passive one) and the libraries' warnings."""
     out, started = [], False
     for line in log.splitlines():
-        if re.match(r"\s+step \d+ converged", line):
+        if re.match(r"step \d+(/\d+)?: ", line):
             started = True
             continue
-        if not started or not line.strip() or line.startswith((" ", "INFO:", "WARNING:", "done in")):
+        if (not started or not line.strip() or line.startswith((" ", "INFO:", "WARNING:"))
+                or re.search(r": \d+ load steps in [\d.]+ s", line)):
             continue
         if not RUN_HEADER.match(line):
             out.append(line.strip())

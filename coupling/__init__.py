@@ -53,3 +53,8 @@ if "OMPI_COMM_WORLD_SIZE" not in os.environ:
     # interfaces.  (Under mpirun, the launcher's own settings apply.)
     os.environ.setdefault("OMPI_MCA_ess_singleton_isolated", "1")
     os.environ.setdefault("OMPI_MCA_btl", "self,vader")
+
+# the libraries' INFO chatter (dolfinx's compiler commands) to the run's log, not the terminal
+from .progress import install_library_log  # noqa: E402
+
+install_library_log()

@@ -3,7 +3,6 @@ import os
 import shutil
 import subprocess
 import time
-import sys
 
 import numpy as np
 
@@ -11,6 +10,7 @@ from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
 
 from .farms import MAX_FAILURES, FarmError, batch_job_script, finite, gp_key, worker_env
+from .progress import current
 
 
 def padded3(d):
@@ -72,8 +72,7 @@ class BatchFarm:
                     raise FarmError(f"RVE at Gauss point {k} failed {self.failures[k]} times (last: {why[k]}); "
                                     f"RVE file {self._path('states', k)}; log {self._log(k)}")
             if todo:
-                print(f"  yade-batch: {len(todo)} job(s) failed ({why[todo[0]]}); running them again",
-                      file=sys.stderr, flush=True)
+                current().warning(f"  yade-batch: {len(todo)} job(s) failed ({why[todo[0]]}); running them again")
         return results
 
     def converged(self):

@@ -129,6 +129,12 @@ class CavitySpecimen(Specimen):
         return dict(inflation=u_c, cavity_radius=self.r_in + u_c, cavity_pressure=p_c,
                     differential_pressure=p_c - self.pressure)
 
+    def highlights(self, rows):
+        """The differential cavity pressure's peak and last value against the inflation."""
+        from .specimen import extremes
+        return [extremes(rows, lambda r: r["differential_pressure"] / 1e3, lambda r: 1000 * r["inflation"],
+                         "cavity pressure - p0 (kPa)", "inflation (mm)", "%.1f", "%.2f")]
+
     def accepted(self, solver, row, acc_dev):
         """Localisation indicator of the step (largest ring ratio of max / median deviatoric increment)."""
         comm = solver.comm

@@ -115,6 +115,12 @@ class FootingSpecimen(Specimen):
                     bearing_ratio=bearing / self.surcharge, footing_width=width,
                     horizontal_force=solver.boundary_force("footing", 0))
 
+    def highlights(self, rows):
+        """The bearing pressure's peak and last value against the settlement."""
+        from .specimen import extremes
+        return [extremes(rows, lambda r: r["bearing_pressure"] / 1e3, lambda r: 1000 * r["settlement"],
+                         "bearing pressure (kPa)", "settlement (mm)", "%.1f", "%.2f")]
+
     def summary(self, row):
         return (f"settlement {1000 * row['settlement']:.2f} mm, "
                 f"bearing pressure {row['bearing_pressure'] / 1e3:.1f} kPa "

@@ -168,6 +168,8 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                     help="continue the run in DIR (default: --out) from its last complete checkpoint, with its "
                          f"own options but for the tolerances and checkpoint options given with it "
                          f"({flags(RETUNABLE)})")
+    ap.add_argument("--verbose", action="store_true",
+                    help="show every Newton iteration and checkpoint on the terminal (always in OUT/logs/run.log)")
     ap.add_argument("--no-micro", dest="micro", action="store_false", help="skip the micro output (VTK, roses)")
     ap.add_argument("--no-render", dest="render", action="store_false",
                     help="skip the ParaView pictures of the last step (made with the micro output)")

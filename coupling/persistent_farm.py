@@ -10,7 +10,6 @@ the workers' shares.
 """
 import os
 import signal
-import sys
 import time
 
 import numpy as np
@@ -19,6 +18,7 @@ from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS, TRIALS
 
 from .farms import MAX_FAILURES, FarmError, finite, gp_key
+from .progress import current
 from .processes import Worker
 
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
@@ -125,8 +125,7 @@ class WorkerPool:
                 raise FarmError(f"RVE at Gauss point {k} failed {self.failures[k]} times (last: worker {why}); "
                                 f"RVE file {self.base[k]}, {len(self.history)} committed steps since; "
                                 f"log {worker.log_path}")
-        print(f"  RVE worker {w} {why}; restarting it from the saved states (+{len(self.history)} steps)",
-              file=sys.stderr, flush=True)
+        current().warning(f"  RVE worker {w} {why}; restarting it from the saved states (+{len(self.history)} steps)")
         worker.stop(kill=True)
         self.restarts[w] += 1
         self.timing["restarts"] += 1

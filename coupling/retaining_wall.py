@@ -102,6 +102,13 @@ class RetainingWallSpecimen(Specimen):
                     earth_pressure_coefficient=pressure / self.surcharge, wall_length=length,
                     wall_shear_force=solver.boundary_force("wall", 1))
 
+    def highlights(self, rows):
+        """K's extreme (lowest active, highest passive) and last value against the wall's displacement ratio."""
+        from .specimen import extremes
+        return [extremes(rows, lambda r: r["earth_pressure_coefficient"], lambda r: 100 * r["displacement_ratio"],
+                         f"K ({self.mode})", "wall displacement / height", "%.3f", "%.2f %%",
+                         largest=self.mode == "passive")]
+
     def summary(self, row):
         return (f"wall displacement {1000 * row['wall_displacement']:+.2f} mm, earth pressure "
                 f"{row['earth_pressure'] / 1e3:.1f} kPa (K = {row['earth_pressure_coefficient']:.3f})")

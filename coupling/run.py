@@ -20,6 +20,7 @@ from .cpu_time import cpu_counters, cpu_shares
 from .farms import FarmError, make_farm
 from .newton import NewtonOptions, NonConvergence, continue_after
 from .options import TOLERANCES, flags
+from .progress import Console, log_path
 from .outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
 from .rve_field import assignment, field_states
 from .solver import MultiscaleSolver
@@ -75,7 +76,8 @@ def run(specimen, args, title, alongside=None):
             emptied(out)
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
-    log = print if comm.rank == 0 else (lambda *a, **k: None)
+    console = Console(log_path(out), verbose=getattr(args, "verbose", False), rank=comm.rank).activate()
+    log, detail = console.info, console.detail
     field = getattr(args, "rve_field", 1)  # packings (seeds --seed, --seed + 1, ...) spread over the Gauss points
     rves = ([rve_of(args, specimen.dim, getattr(args, "loose", False), i) for i in range(field)]
             if comm.rank == 0 else None)
@@ -119,7 +121,7 @@ def run(specimen, args, title, alongside=None):
             solver_options = dict(solver_options, modulus=float(data["modulus"]))
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
-                          options=opts, log=log, platens=specimen.platens(), **solver_options)
+                          options=opts, log=detail, platens=specimen.platens(), **solver_options)
     try:
         memory.check_trials(solver.farm, comm)  # before any step: a run too large for fork trials stops here
     except SystemExit:
@@ -157,7 +159,7 @@ def run(specimen, args, title, alongside=None):
         specimen.accepted(solver, rows[0], acc_dev)
         history.append((0.0, solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro0)))
     setup_seconds = time.perf_counter() - t_start
-    log(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
+    detail(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
     checkpoint_seconds, saved = 0.0, first  # saved: the step of the last checkpoint (0: none)
     policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
@@ -171,7 +173,7 @@ def run(specimen, args, title, alongside=None):
         saved, seconds = step, time.perf_counter() - tc
         policy.done(seconds)
         checkpoint_seconds += seconds
-        log(f"  checkpoint of step {step}{why}: {n_gp} RVE states in {seconds:.1f} s", flush=True)
+        detail(f"  checkpoint of step {step}{why}: {n_gp} RVE states in {seconds:.1f} s")
 
     def checkpoint_before_cut():
         """Load step k is about to be cut, the solver back at step k - 1: checkpoint that step (none of it
@@ -182,10 +184,12 @@ def run(specimen, args, title, alongside=None):
     try:
         k = first
         start = specimen.progress(first, args.steps)
+        console.start_steps(start)
         while not specimen.finished(k, args.steps):
             k += 1
             t0, cpu0 = time.perf_counter(), cpu_counters()
-            log(f"  load step {k}" + (f"/{args.steps}" if specimen.fixed_steps else ""))
+            of = f"/{args.steps}" if specimen.fixed_steps else ""
+            detail(f"  load step {k}{of}")
             fraction, check = specimen.control(solver)
             rep = solver.step(fraction, check)
             acc_dev = solver.acc_dev  # accumulated over the step's accepted sub-steps
@@ -206,16 +210,21 @@ def run(specimen, args, title, alongside=None):
                 tc = time.perf_counter()
                 solver.farm.save_states(micro_states(out, 1), suffix=".bin")
                 checkpoint_seconds += time.perf_counter() - tc
-            if policy.due(k, last):
+            checkpointed = policy.due(k, last)
+            if checkpointed:
                 save_checkpoint(k)
             elapsed = time.perf_counter() - t_start
             done = specimen.progress(k, args.steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
-            log(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}"
-                + (" at its floor" if np.isfinite(rep.floor) else "") + ", "
-                f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s"
-                f"{stolen(cpu0)}; {specimen.summary(row)}; about {left:.0f} s left", flush=True)
+            floor = " (its floor)" if np.isfinite(rep.floor) else ""
+            detail(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}{floor}, "
+                   f"{rep.cuts} cuts; DEM work {rep.dem_work:.2f} evaluations), {row['wall_seconds']:.1f} s")
+            console.step(f"step {k}{of}: {specimen.summary(row)}; {rep.iterations} evaluations, residual "
+                         f"{rep.residual:.1e}{floor}" + (f", {rep.cuts} cuts" if rep.cuts else "")
+                         + f"; {row['wall_seconds']:.1f} s{stolen(cpu0)}" + ("; checkpointed" if checkpointed else "")
+                         + f"; about {left:.0f} s left", done, postfix=f"step {k}{of}")
     except (NonConvergence, FarmError) as e:
+        console.end_steps()
         advice = ""
         if isinstance(e, NonConvergence):
             if e.done == 0 and saved < k - 1 and args.checkpoint_every != 0:  # still at step k - 1: keep it
@@ -231,6 +240,7 @@ def run(specimen, args, title, alongside=None):
                 sys.stderr.flush()
                 comm.Abort(code)
             sys.exit(code)
+    console.end_steps()
     fields.close()
     timing = dict(wall_seconds=time.perf_counter() - t_start, setup_seconds=setup_seconds,
                   checkpoint_seconds=checkpoint_seconds, gauss_points=n_gp, steps=k - first,
@@ -251,15 +261,50 @@ def run(specimen, args, title, alongside=None):
     solver.close()
     render = None
     if comm.rank == 0 and args.micro and getattr(args, "render", True):
-        render = Background(pictures, out, log)
+        render = Background(pictures, out, detail)
+    found = None
     try:
         if alongside is not None:
-            alongside()
+            found = alongside()
     finally:
         if render is not None:
             render.join()
-    log(f"done in {time.perf_counter() - t_start:.1f} s; {acceptance_line(timing)}; outputs in {out}")
+    timing["wall_seconds"] = time.perf_counter() - t_start
+    for line in summary(title, specimen, rows, timing, found, out, k - first):
+        log(line)
+    console.close()
     return rows
+
+
+def summary(title, specimen, rows, timing, found, out, steps):
+    """The run's closing lines: what it found (the scene's highlights, the deviation from pure DEM ``found``
+    where the demo computed one), how its steps were accepted, its time and DEM work, the files written and how
+    to open the fields."""
+    lines = [f"{title}: {steps} load steps in {timing['wall_seconds']:.1f} s "
+             f"(DEM work {timing['dem_work_mean']:.2f} evaluations per step)"]
+    lines += [f"  {h}" for h in specimen.highlights(rows)]
+    if found is not None:
+        lines.append(f"  against pure DEM (the same RVE): {deviation_text(found)}")
+    lines.append(f"  {acceptance_line(timing)}")
+    names = ("response.csv", "fields.xdmf", "reference.csv", "response.png", "micro", "render", "checkpoints",
+             "timing.json", "logs")
+    written = [n for n in names if os.path.exists(os.path.join(out, n))]
+    lines.append(f"  outputs in {out}: {', '.join(written)} (logs/run.log: every iteration)")
+    if "fields.xdmf" in written:
+        lines.append(f"  fields in ParaView: paraview {os.path.join(out, 'fields.xdmf')}  (XDMF reader; Warp By "
+                     "Vector with displacement)")
+    return lines
+
+
+def deviation_text(found):
+    """A demo's pure-DEM comparison as text: (q/p RMS, largest volumetric-strain difference) or a dict of
+    ``*_rms`` and other measures (fractions)."""
+    if isinstance(found, tuple) and len(found) == 2:
+        return f"q/p RMS {100 * found[0]:.2f} %, largest volumetric-strain difference {100 * found[1]:.3f} %"
+    if isinstance(found, dict):
+        return ", ".join(f"{k.replace('_', ' ')} {100 * v:.2f} %" for k, v in found.items()
+                         if isinstance(v, float) and k != "kind")
+    return str(found)
 
 
 def acceptance(rows, options):
@@ -320,7 +365,8 @@ def pictures(out, log):
     t0 = time.perf_counter()
     pngs, why = render.render(out)
     if why:
-        log(f"  no pictures rendered ({why}); install paraview and xvfb, then: "
+        from .progress import current
+        current().info(f"  no pictures rendered ({why}); install paraview and xvfb, then: "
             f"scripts/py -m coupling.render {out}")
     else:
         log(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} in {time.perf_counter() - t0:.1f} s")

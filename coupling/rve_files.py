@@ -7,11 +7,14 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 from yade_rve.files import atomic_write_text, fast_copy_path
 from yade_rve.materials import cache_key, complete
 
 from .farms import ROOT, worker_env
+
+PROGRESS = "PROGRESS "  # the prefix of yade_rve's progress lines (yade_rve.packing.report)
 
 
 def cache_dir():
@@ -38,17 +41,32 @@ def cache_dir():
     return d
 
 
-def yade_rve(*args, log=None):
-    """Run ``python -m yade_rve ARGS``; raise RuntimeError with its output if it fails."""
-    proc = subprocess.run([sys.executable, "-m", "yade_rve", *map(str, args)], env=worker_env(), cwd=ROOT,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def yade_rve(*args, log=None, progress=None):
+    """Run ``python -m yade_rve ARGS``; return its output; raise RuntimeError with it if it fails.
+
+    Its ``PROGRESS {json}`` lines (``yade_rve.progress``) go to ``progress(dict)`` as they come, not into the
+    output."""
+    proc = subprocess.Popen([sys.executable, "-m", "yade_rve", *map(str, args)], env=worker_env(), cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        if line.startswith(PROGRESS):
+            if progress is not None:
+                try:
+                    progress(json.loads(line[len(PROGRESS):]))
+                except ValueError:
+                    pass
+            continue
+        lines.append(line)
+    proc.wait()
+    output = "".join(lines)
     if log:
         with open(log, "a") as f:
-            f.write(proc.stdout)
+            f.write(output)
     if proc.returncode != 0:
         raise RuntimeError(f"python -m yade_rve {' '.join(map(str, args))} failed ({proc.returncode}):\n"
-                           + proc.stdout[-3000:])
-    return proc.stdout
+                           + output[-3000:])
+    return output
 
 
 def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None):
@@ -66,8 +84,15 @@ def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None)
     if not (os.path.exists(path) and os.path.exists(fast_copy_path(path))):
         spec = path[: -len(".xml.bz2")] + ".material.json"
         atomic_write_text(spec, json.dumps(material, indent=1))
+        from .progress import current
+        console, t0 = current(), time.perf_counter()
+        what = (f"{particles}-{'disc' if dim == 2 else 'sphere'} {'loose' if loose else 'dense'} RVE at "
+                f"{pressure / 1e3:g} kPa, seed {seed}")
+        console.preparing(what)
         yade_rve("prepare", "--dim", dim, "--particles", particles, "--pressure", pressure, "--seed", seed,
-                 *(["--loose"] if loose else []), "--material", spec, "--out", path)
+                 *(["--loose"] if loose else []), "--material", spec, "--out", path,
+                 progress=lambda update: console.preparing(what, update))
+        console.prepared(time.perf_counter() - t0)
     return path
 
 

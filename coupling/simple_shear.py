@@ -163,6 +163,14 @@ class SimpleShearSpecimen(RectangleSpecimen):
     def progress(self, k, steps):
         return max(self.reversals / (2 * self.cycles), k / steps)
 
+    def highlights(self, rows):
+        """Cycles run, the mean stress p's lowest and last value, and liquefaction."""
+        from .specimen import extremes
+        last = rows[-1]
+        return [f"{last['cycle']:.1f} cycles, " + extremes(rows, lambda r: r["p"] / 1e3, lambda r: r["step"],
+                                                           "p (kPa)", "step", "%.1f", "%d", largest=False),
+                f"liquefied at step {self.liquefied_at}" if self.liquefied_at is not None else "no liquefaction"]
+
     def summary(self, row):
         return (f"gamma {row['shear_strain']:+.5f}, tau {row['shear_stress'] / 1e3:+.2f} kPa, sigma_n "
                 f"{row['normal_stress'] / 1e3:.2f} kPa, p {row['p'] / 1e3:.2f} kPa, cycle {row['cycle']:.1f}"

@@ -67,6 +67,17 @@ def rectangle_edges(width, height):
             "bottom": lambda x: np.isclose(x[1], 0.0, atol=tol), "top": lambda x: np.isclose(x[1], height, atol=tol)}
 
 
+def extremes(rows, value, at, name, at_name, fmt, at_fmt, largest=True):
+    """"NAME peak V at AT_NAME A, last V at A" over the converged steps of ``rows`` (response rows, the initial one
+    first), ``value(row)`` and ``at(row)`` formatted by ``fmt`` and ``at_fmt``; the lowest with ``largest``
+    False."""
+    done = rows[1:] or rows
+    values = [value(r) for r in done]
+    i = max(range(len(values)), key=lambda j: values[j] if largest else -values[j])
+    return (f"{name} {'peak' if largest else 'lowest'} {fmt % values[i]} at {at_name} {at_fmt % at(done[i])}, "
+            f"last {fmt % values[-1]} at {at_fmt % at(done[-1])}")
+
+
 class Specimen:
     """Defaults of the specimen interface: 2D, a fixed number of equal load steps, Q1 elements."""
     dim = 2  # of the mesh and of the RVEs (2: discs, plane strain; 3: spheres)
@@ -103,6 +114,12 @@ class Specimen:
     def summary(self, row):
         """One line of progress from a response row."""
         return f"axial strain {row['axial_strain']:.4f}, q/p {row['q'] / row['p']:.3f}"
+
+    def highlights(self, rows):
+        """Lines of what the run found, for its final summary (the response rows, the initial one first): here
+        the stress ratio q/p's peak, where, and its last value."""
+        ratio = lambda r: r["q"] / r["p"]  # noqa: E731
+        return [extremes(rows, ratio, lambda r: 100 * r["axial_strain"], "q/p", "axial strain", "%.3f", "%.2f %%")]
 
     def micro_points(self, xy, deviatoric, void_ratio):
         """{role: row index} of the Gauss points for micro output (Fig. 6: least and most sheared, most

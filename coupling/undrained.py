@@ -38,6 +38,14 @@ class SaturatedBiaxialSpecimen(BiaxialSpecimen):
                    total_sxx=row["sxx"] - pw, time=solver.time)
         return row
 
+    def highlights(self, rows):
+        """The deviator q's and the excess pore pressure's peaks against the axial strain."""
+        from .specimen import extremes
+        at = lambda r: 100 * r["axial_strain"]  # noqa: E731
+        return [extremes(rows, lambda r: r["q"] / 1e3, at, "q (kPa)", "axial strain", "%.1f", "%.2f %%"),
+                extremes(rows, lambda r: r["excess_pore_pressure"] / 1e3, at, "excess pore pressure (kPa)",
+                         "axial strain", "%.1f", "%.2f %%")]
+
     def summary(self, row):
         return (f"axial strain {row['axial_strain']:.4f}, q {row['q'] / 1e3:.1f} kPa, p' {row['p'] / 1e3:.1f} kPa, "
                 f"excess pore pressure {row['excess_pore_pressure'] / 1e3:+.1f} kPa")

@@ -153,7 +153,11 @@ def test_short_multiscale_run_converges_and_writes_outputs(short_run):
         ck = out / "checkpoints" / f"step_{k:05d}"
         assert sorted(os.listdir(ck / "states")) == [f"rve_0_{q}.xml.bz2" for q in range(4)]
         assert (ck / "COMPLETE").exists() and (ck / "fem_rank0.npz").exists()
-    assert "iteration 1: residual" in log and "load step 3/3" in log and "left" in log
+    # the terminal: one line per load step; the Newton iterations in logs/run.log
+    assert [line.split(":")[0] for line in log.splitlines() if line.startswith("step ")] == [
+        "step 1/3", "step 2/3", "step 3/3"] and "left" in log and "iteration 1: residual" not in log
+    run_log = (out / "logs" / "run.log").read_text()
+    assert "iteration 1: residual" in run_log and "load step 3/3" in run_log
     # DEM work: the accepted evaluations of each step ran, per RVE, ceil(|dH_yy| / rate) + 1 DEM steps
     # (one for YADE's lag), dH_yy = dh / h of the homogeneous element; every evaluation counts in the total
     timing = json.load(open(out / "timing.json"))

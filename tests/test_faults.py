@@ -62,7 +62,8 @@ def test_fault_in_a_continued_evaluation_is_recovered(tmp_path, cache):
     p = run(tmp_path / "o", "--continuation", "on", fault="kill 0 1 10")
     assert p.returncode == 0, p.stdout[-3000:]
     assert "restarting it from the saved states (+1 steps)" in p.stdout
-    after = p.stdout[p.stdout.index("load step 3/3"):].split("restarting", 1)[1]
+    run_log = (tmp_path / "o" / "logs" / "run.log").read_text()  # the iterations (the terminal shows steps)
+    after = run_log[run_log.index("load step 3/3"):].split("restarting", 1)[1]
     redone = [line for line in after.splitlines() if "iteration" in line][0]
     assert "iteration 3:" in redone and "(continued)" in redone, redone  # the fault hit a continued evaluation
     same(read_csv(ref / "response.csv"), read_csv(tmp_path / "o" / "response.csv"))
@@ -228,7 +229,8 @@ def test_failure_after_an_accepted_sub_step_resumes_from_the_step_before(tmp_pat
         assert failed.returncode == 3, failed.stdout[-2000:] + failed.stderr[-2000:]
         err = failed.stderr[failed.stderr.index("error:"):]
         assert "load step 5 did not converge" in err and "step 4, the last converged one, is checkpointed" in err
-        assert ("checkpoint of step 4 before cutting step 5" in failed.stdout) == (name == "before cut")
+        run_log = (out / "logs" / "run.log").read_text()
+        assert ("checkpoint of step 4 before cutting step 5" in run_log) == (name == "before cut")
         assert list(read_csv(out / "response.csv")["step"]) == [0, 1, 2, 3, 4]
         resumed = demo("--resume", str(out), "--rtol", "1e-3")
         assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]

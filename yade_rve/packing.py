@@ -123,13 +123,15 @@ def _compact(ctrl, p, size, dim, max_steps):
     t0 = time.time()
     while O.iter < max_steps:
         O.run(2000, True)
+        report("compaction", pressure, dim, t0)
         if not O.running and ctrl_done(pressure, dim=dim):
             break
     else:
         raise RuntimeError(f"compaction to {pressure} Pa did not converge in {max_steps} steps")
     O.engines = contact_engines(material)
-    _servo_isotropic(pressure, dim)  # still frictionless for a dense packing: no shear forces yet
+    _servo_isotropic(pressure, dim, t0=t0)  # still frictionless for a dense packing: no shear forces yet
     utils.setContactFriction(p["friction"])
+    report("friction set", pressure, dim, t0)
     if p["normal_cohesion"] > 0 or p["shear_cohesion"] > 0:
         _bond_contacts()
     compact_steps = O.iter
@@ -161,14 +163,27 @@ def _bond_contacts():
         raise RuntimeError(f"cohesive bonds were not made on all {len(contacts)} contacts")
 
 
-def _servo_isotropic(pressure, dim=2, tol=2e-3, max_chunks=20000):
-    """Servo the cell (normal and shear stresses) to the isotropic stress -pressure at relative ``tol``."""
+def report(stage, pressure, dim, t0):
+    """One progress line of the preparation on stdout (``PROGRESS {json}``: the stage, DEM steps, the mean
+    stress and its target (Pa, compression positive), YADE's unbalanced force ratio, seconds since ``t0``), which
+    the coupling shows as the preparation's progress (coupling.rve_files.yade_rve)."""
+    s = utils.getStress()
+    mean = -sum(s[i, i] for i in range(dim)) / dim
+    print("PROGRESS " + json.dumps(dict(stage=stage, iterations=O.iter, stress=mean, target=pressure,
+                                        unbalanced=utils.unbalancedForce(), seconds=time.time() - t0)), flush=True)
+
+
+def _servo_isotropic(pressure, dim=2, tol=2e-3, max_chunks=20000, t0=None):
+    """Servo the cell (normal and shear stresses) to the isotropic stress -pressure at relative ``tol``
+    (progress reported every 100 chunks when ``t0``, the preparation's start, is given)."""
     from .exchange import VOIGT_PAIRS
     from .reference import MixedControl
     ctl = MixedControl(strain_per_step=1e-4, chunk=20, gain=0.5)
     targets = {pair: (-pressure if pair[0] == pair[1] else 0.0) for pair in VOIGT_PAIRS[dim]}
     goal = np.array(list(targets.values()))
-    for _ in range(max_chunks):
+    for chunk in range(max_chunks):
+        if t0 is not None and chunk % 100 == 0:
+            report("isotropic servo", pressure, dim, t0)
         s, _ = homogenise.stress_and_tangent(dim)
         if np.max(np.abs(s - goal)) < tol * pressure and utils.unbalancedForce() < 1e-2:
             break
