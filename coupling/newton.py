@@ -7,7 +7,8 @@ any later problem: 3D, u-p) through one load step.  The system provides:
 * ``predict(fraction) -> bool``: start from a predicted increment (True if its material was evaluated);
 * ``residual() -> float``: assemble the residual of the current increment, its norm relative to the
   force scale;
-* ``solve_correction() -> Vec``: the Newton correction for the current residual (raw, before relaxation);
+* ``solve_correction() -> Vec``: the Newton correction for the current residual (raw, before relaxation), or
+  a tuple of Vecs, one per field of a coupled problem (each relaxed by its own Aitken factor, :func:`aitken`);
 * ``correction_size(omega, fraction) -> float``: the size omega x the current correction would have once
   added, relative to the load step's increment (nothing changed);
 * ``apply_correction(omega, fraction) -> float``: add omega x the correction; its ``correction_size``;
@@ -102,20 +103,23 @@ AITKEN_CLIP = (0.2, 5.0)  # the range of the Aitken factor (coupling.newton.aitk
 
 def judged_relaxation(omega):
     """The factor by which the pending raw correction is judged against utol (per field where ``omega`` is a
-    tuple): the next Aitken factor, unless it sits at its lower clip, then 1.
+    tuple): the next Aitken factor where it exceeds 1, else 1.
 
-    Within its range the factor is the measured ratio of the last two corrections, and factor x raw is the
-    linear extrapolation of the error left: the step the next iterate would really take.  At the lower clip the
-    measured ratio lies beyond it (corrections opposing each other: the RVEs' noise, or an oscillation): the
-    next step is then a damping device, which does not shrink the error, and the raw correction (the tangent's
-    own estimate of it) is judged; otherwise a raw correction of 5 x utol would pass."""
+    The raw correction is the tangent's own estimate of the error left.  A factor above 1 (a yielding RVE's
+    Eq. 5 tangent, too stiff) says the raw correction under-estimates it by that much.  A factor below 1 comes
+    from corrections that opposed each other (an oscillation, or the RVEs' noise, which lowers the factor step
+    by step towards its clip): there the relaxed step damps the oscillation, it does not shrink the error, so
+    the raw correction is judged (judged by the relaxed share, a raw correction of 5 x utol passed at the
+    clip, and one of nearly 5 x just above it)."""
     if isinstance(omega, tuple):
         return tuple(judged_relaxation(o) for o in omega)
-    return 1.0 if float(omega) <= AITKEN_CLIP[0] * (1 + 1e-12) else float(omega)
+    return max(float(omega), 1.0)
 
 
 @dataclass
 class StepReport:
+    """A load step's account: RVE evaluations, the largest residual of its accepted (sub)steps, the last one's
+    pending correction, the fraction of a step it was, seconds, cuts."""
     iterations: int
     residual: float
     correction: float
@@ -142,8 +146,8 @@ def aitken(omega, prev, raw):
     Per field, because the fields' units differ (m, Pa): a block vector's factor would be the largest field's.
     Returns (omega, raw) for the next call (omega a tuple where raw is); the first call (``prev`` None) keeps
     ``omega``, the (sub)step's first relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
-    if isinstance(raw, tuple):
-        omegas = omega if isinstance(omega, tuple) else (float(omega),) * len(raw)
+    if isinstance(raw, tuple):  # (a carried first relaxation is the displacement's; the others start at 1)
+        omegas = omega if isinstance(omega, tuple) else (float(omega),) + (1.0,) * (len(raw) - 1)
         if prev is None:
             return omegas, raw
         return tuple(_aitken_factor(o, p, r) for o, p, r in zip(omegas, prev, raw)), raw
@@ -248,7 +252,7 @@ class NewtonLoop:
         solved again from the last accepted state.  Returns a StepReport; raises NonConvergence after
         ``max_cuts`` halvings (an unconverged step is never accepted)."""
         sys_, t0 = self.system, time.perf_counter()
-        done, cuts, iters, last, redo, floors = 0.0, 0, 0, None, 0, []
+        done, cuts, iters, last, redo, floors, largest = 0.0, 0, 0, None, 0, [], 0.0
         target = frac = float(fraction)
         while done < target - 1e-12 * max(target, 1.0):
             frac = min(frac, target - done)
@@ -280,6 +284,7 @@ class NewtonLoop:
             done += frac
             last = end
             floors.append(floor)
+            largest = max(largest, end[0])
         sys_.step_count += 1
         floor = float(np.nanmax(floors)) if np.isfinite(floors).any() else float("nan")
-        return StepReport(iters, last[0], last[1], target, time.perf_counter() - t0, cuts, floor=floor)
+        return StepReport(iters, largest, last[1], target, time.perf_counter() - t0, cuts, floor=floor)

@@ -198,6 +198,9 @@ def paper_settings(paper, quick):
     return ", ".join(words)
 
 
+PAPER_TOLERANCES = ("rtol", "utol", "floor_factor", "max_iter", "max_cuts")  # named in every --paper help
+
+
 def add_paper_option(ap, paper, argv, what, quick=None):
     """Add ``--paper`` to the demo's parser ``ap`` (after its other options and quick defaults): the defaults
     ``paper`` ({destination: value}, the one table of what ``--paper`` changes), applied when ``--paper`` is
@@ -206,12 +209,37 @@ def add_paper_option(ap, paper, argv, what, quick=None):
     show} where the parser's default is not it, e.g. None for "computed")."""
     shown = {dest: ap.get_default(dest) for dest in paper}
     shown.update(quick or {})
+    tolerances = ", ".join(f"--{dest.replace('_', '-')} {option_value(paper.get(dest, ap.get_default(dest)))}"
+                           for dest in PAPER_TOLERANCES)
     text = (f"{what}; sets the defaults {paper_settings(paper, shown)} (options given explicitly still win; "
-            "the others keep their quick defaults)")
+            f"the others keep their quick defaults); its Newton tolerances: {tolerances}")
     ap.add_argument("--paper", action="store_true", help=text.replace("%", "%%"))
     if "--paper" in argv:
         ap.set_defaults(**paper)
     return ap
+
+
+def run_objects(args):
+    """The public API's objects (coupling.api) that the demo options ``args`` (validated) describe: {rves, farm,
+    newton, outputs}."""
+    from .api import Farm, Outputs, RVEs
+    rves = RVEs(particles=args.particles, pressure=getattr(args, "rve_pressure", None) or args.pressure,
+                seed=args.seed, loose=getattr(args, "loose", False), packings=getattr(args, "rve_field", 1),
+                assignment_seed=getattr(args, "rve_field_seed", 1), file=args.rve,
+                material=getattr(args, "material_parameters", None))
+    farm = Farm(backend=args.backend, workers=args.workers, dem_strain_rate=args.dem_strain_rate, relax=args.relax,
+                tangent=args.tangent, trials=args.trials, tail=args.tail)
+    newton = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
+                           max_cuts=args.max_cuts, acceleration=args.acceleration,
+                           floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
+                           branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
+                           extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
+                           carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
+                           continuation=getattr(args, "continuation", "off"))
+    outputs = Outputs(folder=args.out, overwrite=args.overwrite, micro=args.micro, render=getattr(args, "render", True),
+                      checkpoint_every=args.checkpoint_every, checkpoint_minutes=args.checkpoint_minutes,
+                      keep_checkpoints=args.keep_checkpoints, verbose=getattr(args, "verbose", False))
+    return dict(rves=rves, farm=farm, newton=newton, outputs=outputs)
 
 
 def bad_option(name, msg):

@@ -11,8 +11,9 @@ eight-node serendipity quadrilaterals with 2 x 2 Gauss points (the authors' elem
 one lies at the wall's foot.
 
 Response: the wall's displacement (m, positive away from the soil), its ratio to the wall height, the mean
-earth pressure on the wall (Pa, compression positive: the wall's horizontal reaction over its current length)
-and the coefficient K = earth pressure / surcharge.  Rankine (weightless backfill with a uniform surcharge):
+earth pressure on the wall (Pa, compression positive: the backfill's horizontal traction on the wall over its
+current length, :meth:`coupling.configuration.Measures.boundary_traction`) and the coefficient K = earth
+pressure / surcharge.  (The smooth wall carries no shear: its vertical dofs are free.)  Rankine (weightless backfill with a uniform surcharge):
 K_a = (1 - sin phi) / (1 + sin phi), K_p = 1 / K_a (:func:`rankine`).
 """
 import math
@@ -99,8 +100,7 @@ class RetainingWallSpecimen(Specimen):
         # between the fixed base and the moving foot, pushes on the foot's node too, but not on the wall
         pressure = -solver.boundary_traction("wall", 0) / length
         return dict(wall_displacement=disp, displacement_ratio=disp / self.wall_height, earth_pressure=pressure,
-                    earth_pressure_coefficient=pressure / self.surcharge, wall_length=length,
-                    wall_shear_force=solver.boundary_force("wall", 1))
+                    earth_pressure_coefficient=pressure / self.surcharge, wall_length=length)
 
     def highlights(self, rows):
         """K's extreme (lowest active, highest passive) and last value against the wall's displacement ratio."""

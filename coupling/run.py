@@ -18,7 +18,7 @@ from yade_rve.files import atomic_write_text
 
 from .cpu_time import cpu_counters, cpu_shares
 from .farms import FarmError, make_farm
-from .newton import NewtonOptions, NonConvergence, continue_after
+from .newton import NonConvergence, continue_after
 from .options import TOLERANCES, flags
 from .progress import Console, log_path
 from .outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
@@ -61,30 +61,49 @@ def retuned_config(out, step, retuned):
 
 
 def run(specimen, args, title, alongside=None):
-    """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen``; return the rows.
+    """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen`` with a demo's command-line
+    options ``args`` (:func:`coupling.options.run_objects` makes the API's objects of them); return the rows."""
+    from .api import solve
+    from .options import run_objects
+    objects = run_objects(args)
+    return solve(specimen, args.steps, title=title, resume=bool(args.resume), alongside=alongside,
+                 options=vars(args), retuned=getattr(args, "retuned", {}), **objects)
 
-    ``alongside``: a callable (the demo's pure-DEM comparison, on every rank) run once the run's outputs are
-    written, while rank 0 renders the pictures: both take one core, which the RVE workers have left."""
+
+def mesh_label(specimen):
+    """The problem's mesh as the progress header names it ("2 x 4"; the specimen's own label if it has one)."""
+    label = getattr(specimen, "mesh_label", None)
+    if label:
+        return label
+    for names in (("nx", "ny", "nz"), ("nx", "ny"), ("nr", "nt")):
+        if all(hasattr(specimen, n) for n in names):
+            return " x ".join(str(getattr(specimen, n)) for n in names)
+    return "the"
+
+
+def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, observers, alongside, options, retuned):
+    """:func:`coupling.api.solve`'s run (its arguments as objects; ``resume`` a flag); returns the rows.
+
+    ``alongside`` (on every rank) runs once the run's outputs are written, while rank 0 renders the pictures:
+    both take one core, which the RVE workers have left."""
     from . import checkpoint, memory
-    from .rve_files import rve_of
     from yade_rve.exchange import MICRO_KEYS
     comm = MPI.COMM_WORLD
-    out = os.path.abspath(args.out)
-    resume = checkpoint.completed(out)[-1] if args.resume else None
+    out = os.path.abspath(outputs.folder)
+    resume = checkpoint.completed(out)[-1] if resume else None
     if comm.rank == 0:
-        if os.path.isdir(out) and args.overwrite and not resume:
+        if os.path.isdir(out) and outputs.overwrite and not resume:
             emptied(out)
         os.makedirs(os.path.join(out, "logs"), exist_ok=True)
     comm.barrier()
-    console = Console(log_path(out), verbose=getattr(args, "verbose", False), rank=comm.rank).activate()
+    console = Console(log_path(out), verbose=outputs.verbose, rank=comm.rank).activate()
     log, detail = console.info, console.detail
-    field = getattr(args, "rve_field", 1)  # packings (seeds --seed, --seed + 1, ...) spread over the Gauss points
-    rves = ([rve_of(args, specimen.dim, getattr(args, "loose", False), i) for i in range(field)]
-            if comm.rank == 0 else None)
-    rves = comm.bcast(rves, root=0)
-    rve = rves[0]
+    files = rves.prepared(specimen.dim) if comm.rank == 0 else None  # packings spread over the Gauss points
+    files = comm.bcast(files, root=0)
+    rve = files[0]
+    workers = farm.workers_per_rank(comm.size)
     if comm.rank == 0 and not resume:
-        config = dict(title=title, options=vars(args), specimen=specimen.__dict__, rve=rve, rve_field=rves,
+        config = dict(title=title, options=options, specimen=specimen.__dict__, rve=rve, rve_field=files,
                       versions=versions())
         atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
     work = os.path.join(out, "work", f"rank{comm.rank}")
@@ -93,26 +112,18 @@ def run(specimen, args, title, alongside=None):
         if resume:
             states = checkpoint.state_files(resume[1], gps)
         else:
-            states = field_states(gps, rves, args.rve_field_seed) if len(rves) > 1 else rve
-        return make_farm(args.backend, gps, states, args.workers, args.dem_strain_rate, args.relax, work,
-                         tangent=args.tangent, trials=args.trials, dim=specimen.dim,
-                         tail=args.tail if continue_after(getattr(args, "continuation", "off")) is not None else None)
+            states = field_states(gps, files, rves.assignment_seed) if len(files) > 1 else rve
+        return make_farm(farm.backend, gps, states, workers, farm.dem_strain_rate, farm.relax, work,
+                         tangent=farm.tangent, trials=farm.trials, dim=specimen.dim,
+                         tail=farm.tail if continue_after(newton.continuation) is not None else None)
 
-    opts = NewtonOptions(rtol=args.rtol, utol=args.utol, max_iter=args.max_iter, predictor=args.predictor,
-                         max_cuts=args.max_cuts, acceleration=args.acceleration,
-                         floor_factor=getattr(args, "floor_factor", NewtonOptions.floor_factor),
-                         branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
-                         extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
-                         carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
-                         continuation=getattr(args, "continuation", "off"))
-    mesh_label = getattr(specimen, "mesh_label", None) or " x ".join(map(str, args.mesh))
-    log(f"{title}: {mesh_label} elements, {args.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, backend "
-        f"{args.backend} x {args.workers} per rank, {comm.size} rank(s), {args.steps} steps"
+    opts = newton
+    log(f"{title}: {mesh_label(specimen)} elements, {rves.particles}-{'disc' if specimen.dim == 2 else 'sphere'} RVEs, "
+        f"backend {farm.backend} x {workers} per rank, {comm.size} rank(s), {steps} steps"
         + (f"; resuming after step {resume[0]} from {resume[1]}" if resume else "")
-        + "".join(f"; --{k.replace('_', '-')} {old} -> {new}"
-                  for k, (old, new) in getattr(args, "retuned", {}).items()))
-    if resume and comm.rank == 0 and getattr(args, "retuned", None):
-        retuned_config(out, resume[0], args.retuned)
+        + "".join(f"; --{k.replace('_', '-')} {old} -> {new}" for k, (old, new) in retuned.items()))
+    if resume and comm.rank == 0 and retuned:
+        retuned_config(out, resume[0], retuned)
     t_start, cpu_start = time.perf_counter(), cpu_counters()
     solver_class, solver_options = getattr(specimen, "solver", (MultiscaleSolver, {}))
     if resume:  # the checkpoint's solver state, restored below; its modulus is the run's, not the resumed RVEs'
@@ -122,6 +133,7 @@ def run(specimen, args, title, alongside=None):
     solver = solver_class(specimen.mesh(comm), specimen.boundaries(), farm_factory, specimen.dirichlet(),
                           specimen.loads(), element=specimen.element, qdegree=specimen.qdegree,
                           options=opts, log=detail, platens=specimen.platens(), **solver_options)
+    solver.observers = observers
     try:
         memory.check_trials(solver.farm, comm)  # before any step: a run too large for fork trials stops here
     except SystemExit:
@@ -147,11 +159,13 @@ def run(specimen, args, title, alongside=None):
         solver.step_count = first = saved["step"]
         solver.acc_dev = acc_dev = data["acc_dev"]
         rows = saved["rows"]
+        if not np.isfinite(getattr(solver, "time", 0.0)):  # a u-p checkpoint from before the time was kept
+            solver.time = float(rows[-1].get("time", np.nan))
         specimen.restore(rows, acc_dev)
     else:
         first, history = 0, []
         acc_dev = solver.acc_dev
-        micro0 = initial_micro(rves, solver.q.gps, getattr(args, "rve_field_seed", 1))
+        micro0 = initial_micro(files, solver.q.gps, rves.assignment_seed)
         solver.set_micro(micro0)
         mean0 = {k: solver.gauss_mean(micro0[k]) for k in MEAN_MICRO}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
@@ -161,7 +175,7 @@ def run(specimen, args, title, alongside=None):
     setup_seconds = time.perf_counter() - t_start
     detail(f"  {n_gp} Gauss points; set-up {setup_seconds:.1f} s")
     checkpoint_seconds, saved = 0.0, first  # saved: the step of the last checkpoint (0: none)
-    policy = checkpoint.Policy(args.checkpoint_every, args.checkpoint_minutes, n_gp, args.workers * comm.size, comm)
+    policy = checkpoint.Policy(outputs.checkpoint_every, outputs.checkpoint_minutes, n_gp, workers * comm.size, comm)
     for t, u, cells in history:  # a resumed run rewrites the fields of the steps before the checkpoint
         fields.write(t, u, cells)
 
@@ -169,7 +183,7 @@ def run(specimen, args, title, alongside=None):
         """Checkpoint converged step ``step`` (the solver's state now), timed and logged."""
         nonlocal saved, checkpoint_seconds
         tc = time.perf_counter()
-        checkpoint.save(out, step, solver, solver.acc_dev, history, rows, args.keep_checkpoints)
+        checkpoint.save(out, step, solver, solver.acc_dev, history, rows, outputs.keep_checkpoints)
         saved, seconds = step, time.perf_counter() - tc
         policy.done(seconds)
         checkpoint_seconds += seconds
@@ -183,12 +197,12 @@ def run(specimen, args, title, alongside=None):
     solver.before_cut = checkpoint_before_cut
     try:
         k = first
-        start = specimen.progress(first, args.steps)
+        start = specimen.progress(first, steps)
         console.start_steps(start)
-        while not specimen.finished(k, args.steps):
+        while not specimen.finished(k, steps):
             k += 1
             t0, cpu0 = time.perf_counter(), cpu_counters()
-            of = f"/{args.steps}" if specimen.fixed_steps else ""
+            of = f"/{steps}" if specimen.fixed_steps else ""
             detail(f"  load step {k}{of}")
             fraction, check = specimen.control(solver)
             rep = solver.step(fraction, check)
@@ -201,12 +215,14 @@ def run(specimen, args, title, alongside=None):
                 row[key] = solver.gauss_mean(micro[key])
             specimen.accepted(solver, row, acc_dev)
             rows.append(row)
-            last = specimen.finished(k, args.steps)
+            for observer in observers:
+                observer.step(row, rep, solver)
+            last = specimen.finished(k, steps)
             history.append((float(k), solver.u.x.array.copy(), cell_fields(solver, acc_dev, micro)))
             fields.write(*history[-1])
             if comm.rank == 0:
                 write_response(os.path.join(out, "response.csv"), rows)
-            if k == 1 and args.micro:  # the first step's states for the micro output, in YADE's fast binary
+            if k == 1 and outputs.micro:  # the first step's states for the micro output, in YADE's fast binary
                 tc = time.perf_counter()
                 solver.farm.save_states(micro_states(out, 1), suffix=".bin")
                 checkpoint_seconds += time.perf_counter() - tc
@@ -214,7 +230,7 @@ def run(specimen, args, title, alongside=None):
             if checkpointed:
                 save_checkpoint(k)
             elapsed = time.perf_counter() - t_start
-            done = specimen.progress(k, args.steps)
+            done = specimen.progress(k, steps)
             left = elapsed / max(done - start, 1e-9) * (1 - done)
             floor = " (its floor)" if np.isfinite(rep.floor) else ""
             detail(f"  step {k} converged in {rep.iterations} iterations (residual {rep.residual:.2e}{floor}, "
@@ -227,9 +243,9 @@ def run(specimen, args, title, alongside=None):
         console.end_steps()
         advice = ""
         if isinstance(e, NonConvergence):
-            if e.done == 0 and saved < k - 1 and args.checkpoint_every != 0:  # still at step k - 1: keep it
+            if e.done == 0 and saved < k - 1 and outputs.checkpoint_every != 0:  # still at step k - 1: keep it
                 save_checkpoint(k - 1, f", step {k} failed to converge")
-            advice = failure_advice(out, k, saved, e.done, args.checkpoint_every == 0)
+            advice = failure_advice(out, k, saved, e.done, outputs.checkpoint_every == 0)
         print(f"error: {e}{advice}", file=sys.stderr, flush=True)
         fields.close()
         code = 3 if isinstance(e, NonConvergence) else 4
@@ -256,11 +272,11 @@ def run(specimen, args, title, alongside=None):
     timing.update(acceptance(rows, opts))
     if comm.rank == 0:
         atomic_write_text(os.path.join(out, "timing.json"), json.dumps(timing, indent=1))
-    if args.backend != "elastic" and args.micro:
+    if farm.backend != "elastic" and outputs.micro:
         micro_output(solver, specimen, out, acc_dev, k, micro_states)
     solver.close()
     render = None
-    if comm.rank == 0 and args.micro and getattr(args, "render", True):
+    if comm.rank == 0 and outputs.micro and outputs.render:
         render = Background(pictures, out, detail)
     found = None
     try:

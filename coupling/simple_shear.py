@@ -8,8 +8,10 @@ box with rigid, hinged side walls:
   carries the constant normal stress (``pressure``, the initial confining value,
   shared by the platen's nodes as a rigid platen would) or, with
   ``constant_volume``, it is held (no vertical displacement: no volume change);
-* sides: tied to the box, horizontal displacement u_x = u_top * y / H (the walls
-  turn about their bottom hinges), vertical displacement free (smooth walls).
+* sides: tied to the box, horizontal increment du_x = du_top * y / y_c, y_c the
+  current height of the wall's top corner (the walls turn about their bottom
+  hinges and end at the top platen: one value at the corners), vertical
+  displacement free (smooth walls).
 
 These are the boundary conditions of a simple-shear apparatus with rotating
 walls: every boundary follows the homogeneous simple shear u_x = gamma y, so a

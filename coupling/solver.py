@@ -86,6 +86,7 @@ class MultiscaleSolver(Measures):
         self.acc_dev = np.zeros(self.q.n)  # accumulated deviatoric strain of each Gauss point
         self.micro = None
         self.diverged = ""
+        self.observers = []  # coupling.api.Observer: told of every evaluation (the run adds its own)
 
     # -- hooks of coupled problems (coupling.porous) ---------------------------
     def extra_residual(self):
@@ -225,6 +226,8 @@ class MultiscaleSolver(Measures):
             self.farm.revert()
             raise
         self.set_material(stress, tangent, dH)
+        for observer in self.observers:
+            observer.evaluation(self, dH, stress, tangent, info, continued)
         self._trial = (stress, tangent)
         if not continued:
             self._branch = self.du.x.array.copy()

@@ -8,10 +8,11 @@ bottom's corner at the origin fixed horizontally and its corner (W, 0, 0) in y (
 stay free, as in the pure-DEM test).  The four sides carry the pressure (Pa, compression positive) on the
 current configuration.  Strains are engineering, tension positive: axial = H / H0 - 1, lateral = the mean
 of W / W0 - 1 and D / D0 - 1 (between the mean positions of opposite faces), volumetric = V / V0 - 1.
-Boundary stresses from resultant forces: szz = the top's vertical reaction (the residual's work on its vertical
-dofs, so the side pressure's share on the top's edge nodes is not counted) / its current area; with smooth platens sxx and syy likewise on the sides x = W and y = D, with rough platens
-the applied confining stress -pressure (the sides' nodes on the platens carry the platens' shear reactions
-too); p = -(sxx + syy + szz) / 3, q = sqrt(3 J2) of diag(sxx, syy, szz) (= |szz - sxx| when sxx = syy), Pa.
+Boundary stresses from resultant forces: szz = the top's vertical reaction (the residual's work on its
+vertical dofs, so the side pressure's share on the top's edge nodes is not counted) / its current area; with
+smooth platens sxx and syy the internal force on the sides x = W and y = D over their areas, with rough
+platens the applied confining stress -pressure (the sides' nodes on the platens carry the platens' shear
+reactions too); p = -(sxx + syy + szz) / 3, q = sqrt(3 J2) of diag(sxx, syy, szz) (= |szz - sxx| when sxx = syy), Pa.
 """
 from dataclasses import dataclass
 

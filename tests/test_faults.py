@@ -134,8 +134,8 @@ def test_killed_run_resumes_to_the_same_response(tmp_path, cache, case):
     r = subprocess.run([PY, script, "--resume", str(out)], env=ENV, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "resuming after step 2" in r.stdout
-    # every response column to 1e-9; the reported correction norm (a diagnostic) differs in its 4th digit
-    # after a resume although stresses and strains agree to all digits (see the README)
+    # every response column to 1e-9 (the 2D single element's correction too, since the solver's modulus is
+    # checkpointed)
     a, b = read_csv(tmp_path / "whole" / "response.csv"), read_csv(out / "response.csv")
     if demo == "cyclic_simple_shear":
         # the control state survives: the same turning points, directions and steps.  A resumed RVE restarts

@@ -74,11 +74,12 @@ def test_a_rising_residual_is_never_a_floor():
 
 
 class _Noisy(_Linear):
-    """One field, exact tangent, and a response whose noise alternates in sign from one evaluation to the next
-    (the RVEs' stress scatter): the iterates oscillate about the exact increment by A^-1 noise."""
+    """One field whose tangent is ``stiff`` x its response, and a response whose noise alternates in sign from one
+    evaluation to the next (the RVEs' stress scatter): the corrections oppose each other, and Aitken's factor
+    falls step by step towards its clip."""
 
-    def __init__(self, noise):
-        super().__init__(stiff=(1.0,), scales=(1.0,))
+    def __init__(self, noise, stiff):
+        super().__init__(stiff=(stiff,), scales=(1.0,))
         self.noise, self.sign = noise * np.linalg.norm(self.f[0]), 1.0
 
     def evaluate(self, continued=False):
@@ -91,20 +92,31 @@ class _Noisy(_Linear):
         return res
 
 
-def test_the_displacement_is_judged_by_the_raw_correction_where_aitken_sits_at_its_clip():
-    """The pending correction is judged as the next iterate would take it, factor x raw, while the Aitken factor
-    lies within its range (there it extrapolates the error left: a linear response with a tangent 3 x too soft
-    is accepted within utol of the exact increment); at the lower clip, 0.2, the raw correction is judged, so a
-    raw correction of 5 x utol no longer passes (the clip is reached by opposing corrections, the RVEs' noise,
-    which a linear double cannot make: that part is checked on the factor itself)."""
-    from coupling.newton import AITKEN_CLIP, judged_relaxation
-    assert judged_relaxation(0.5) == 0.5 and judged_relaxation(2.0) == 2.0
-    assert judged_relaxation(AITKEN_CLIP[0]) == 1.0 and judged_relaxation((AITKEN_CLIP[0], 3.0)) == (1.0, 3.0)
+def test_the_displacement_is_judged_by_the_raw_correction_unless_aitken_extrapolates_it():
+    """The pending correction is judged as max(Aitken factor, 1) x raw: a factor above 1 (a too stiff tangent)
+    extrapolates the error left, one below 1 (opposing corrections) only damps the next step.  A linear
+    response with a tangent 3 x too soft still converges within utol; a noisy response (tangent 2 x too stiff)
+    must fail rather than accept an iterate outside utol (judged by factor x raw, noise 0.1 was accepted at
+    factor 0.285 with the error 2 x utol; with the factor at its clip, 0.2, a raw correction of 5 x utol
+    passed)."""
+    from coupling.newton import AITKEN_CLIP, NonConvergence, judged_relaxation
+    assert judged_relaxation(0.5) == 1.0 and judged_relaxation(2.0) == 2.0
+    assert judged_relaxation(AITKEN_CLIP[0]) == 1.0 and judged_relaxation((0.3, 3.0)) == (1.0, 3.0)
     for soft in (0.3, 0.5):
         system = _Linear(stiff=(soft,), scales=(1.0,))
         _loop(system, rtol=0.5, utol=1e-2, max_iter=40, floor_factor=0).step()
         exact = system.exact()[0]
         assert np.linalg.norm(system.du[0] - exact) / np.linalg.norm(exact) < 1e-2
+    utol = 1e-2
+    for noise in (0.02, 0.05, 0.1, 0.2):
+        system = _Noisy(noise, stiff=2.0)
+        try:
+            _loop(system, rtol=0.5, utol=utol, max_iter=15, max_cuts=0, floor_factor=0).step()
+        except NonConvergence:
+            continue
+        exact = system.exact()[0]
+        error = np.linalg.norm(system.du[0] - exact) / np.linalg.norm(exact)
+        assert error < utol, (noise, error)
 
 
 def test_coupled_fields_are_relaxed_each_by_its_own_factor():

@@ -20,19 +20,12 @@ def test_rankine_and_graded_rows():
 
 def test_small_wall_active_and_passive_against_rankine(tmp_path, cache):
     """4 x 2 elements of 100-disc RVEs at a 20 kPa surcharge, the wall moved 1 mm (0.6 % of its height) each
-    way: at rest K is the RVEs' own horizontal stress over the surcharge, active K falls to Rankine's K_a and
-    passive K rises towards K_p, both bracketed by the coefficients of the RVE's peak and last friction angles
-    (to 20 %)."""
+    way: active K falls to Rankine's K_a and passive K rises towards K_p, both bracketed by the coefficients of
+    the RVE's peak and last friction angles (to 20 %).  (K at rest is not checked: it is the prepared RVE's own
+    stress ratio, true by construction.)"""
     out = tmp_path / "wall"
     run_py(ROOT / "demos" / "retaining_wall.py", "--out", out, "--mesh", 4, 2, "--steps", 6, "--no-micro", timeout=600)
     r = json.load(open(out / "earth_pressure.json"))
-    # at rest (before the wall moves) the wall's reaction, the residual's work on its dofs over its length, is
-    # the horizontal stress the RVE measured when it was prepared (its summary, written by yade_rve prepare): two
-    # measurements of the same stress, the FEM's and the DEM's.  (Its vertical stress differs by 0.4 % here: the
-    # prepared packing is isotropic only to the preparation's tolerance, so K = 1 would test the preparation.)
-    rve = json.load(open(out / "active" / "config.json"))["rve"]
-    summary = json.load(open(rve[: -len(".xml.bz2")] + ".json"))
-    assert abs(r["K_at_rest"] - (-summary["stress_xx"] / 2e4)) < 1e-9 * r["K_at_rest"], (r["K_at_rest"], summary)
     ka_lo, ka_hi = r["rankine_peak"]["Ka"], r["rankine_last"]["Ka"]
     kp_lo, kp_hi = r["rankine_last"]["Kp"], r["rankine_peak"]["Kp"]
     assert 0.8 * ka_lo < r["active"]["K_min"] < 1.2 * ka_hi, r
