@@ -24,7 +24,9 @@ class RVEs:
     """The RVEs at the Gauss points: ``packings`` dense (or ``loose``) packings of ``particles`` discs (spheres in
     3D) prepared at the isotropic ``pressure`` (Pa, compression positive) with seeds ``seed``, ``seed`` + 1, ...,
     spread at random over the Gauss points (``assignment_seed``); or the prepared YADE scene ``file`` (.xml.bz2)
-    at every Gauss point.  ``material``: yade_rve.materials parameters (None: Guo & Zhao's)."""
+    at every Gauss point.  ``material``: yade_rve.materials parameters (None: Guo & Zhao's).  ``regions``:
+    {region name: RVEs} for the Gauss points of the problem's named regions (Specimen.regions, e.g. a mesh's
+    physical group of cells), the others get these."""
     particles: int = 100
     pressure: float = 1.0e5
     seed: int = 1
@@ -33,6 +35,7 @@ class RVEs:
     assignment_seed: int = 1
     file: str = None
     material: dict = None
+    regions: dict = None  # {region name (the problem's regions()): RVEs of its Gauss points}
 
     def prepared(self, dim):
         """The RVE files (prepared into the cache where needed), one per packing; ``dim`` 2 or 3."""

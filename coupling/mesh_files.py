@@ -22,22 +22,25 @@ def _names(gmsh, dim):
     return {gmsh.model.getPhysicalName(d, t): t for d, t in gmsh.model.getPhysicalGroups(dim)}
 
 
-def model_mesh(gmsh, comm, gdim, required=(), degree=1):
+def model_mesh(gmsh, comm, gdim, required=(), degree=1, regions=False):
     """(mesh, {boundary name: TaggedFacets}) of the current gmsh model (built on rank 0), partitioned over
     ``comm``; ``required``: the boundary names the scene needs (MeshError if one is missing); ``degree``: the
     geometry degree its elements need (that of the displacement element, which the updated mesh follows at
-    every node: MeshError if the cells' is lower)."""
+    every node: MeshError if the cells' is lower).  ``regions``: also return {region name: this rank's local
+    cell indices} of the physical groups of the mesh's own dimension (e.g. a zone of other RVEs)."""
     from dolfinx.io import gmshio
-    names = None
+    names = zones = None
     if comm.rank == 0:
         tdim = max(d for d, _ in gmsh.model.getEntities())
         names = (tdim, _names(gmsh, tdim - 1))
+        zones = _names(gmsh, tdim)
     tdim, names = comm.bcast(names, root=0)
+    zones = comm.bcast(zones, root=0)
     missing = [n for n in required if n not in names]
     if missing:
         raise MeshError(f"no physical group {', '.join(map(repr, missing))} of dimension {tdim - 1} "
                         f"(the mesh has {sorted(names) or 'none'})")
-    msh, _, facet_tags = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=gdim)
+    msh, cell_tags, facet_tags = gmshio.model_to_mesh(gmsh.model, comm, 0, gdim=gdim)
     cell = (msh.topology.cell_type.name, msh.geometry.cmap.degree)
     if cell not in SUPPORTED:
         raise MeshError(f"cells of type {cell[0]} of degree {cell[1]} are not supported "
@@ -48,7 +51,10 @@ def model_mesh(gmsh, comm, gdim, required=(), degree=1):
                         f"displacement at every node: make it second-order (gmsh -2 -order 2 FILE.geo, or gmsh "
                         f"FILE.msh -order 2 -save)")
     check_orientation(msh)
-    return msh, {n: TaggedFacets(facet_tags.indices[facet_tags.values == t]) for n, t in names.items()}
+    faces = {n: TaggedFacets(facet_tags.indices[facet_tags.values == t]) for n, t in names.items()}
+    if regions:
+        return msh, faces, {n: cell_tags.indices[cell_tags.values == t] for n, t in zones.items()}
+    return msh, faces
 
 
 def read_msh(path, comm, gdim, required=(), degree=1):

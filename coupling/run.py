@@ -22,7 +22,7 @@ from .newton import NonConvergence, continue_after
 from .options import TOLERANCES, flags
 from .progress import Console, log_path
 from .outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
-from .rve_field import assignment, field_states
+from .rve_field import field_states
 from .solver import MultiscaleSolver
 
 
@@ -101,10 +101,13 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     files = rves.prepared(specimen.dim) if comm.rank == 0 else None  # packings spread over the Gauss points
     files = comm.bcast(files, root=0)
     rve = files[0]
+    zones = ({name: r.prepared(specimen.dim) for name, r in (rves.regions or {}).items()}
+             if comm.rank == 0 else None)  # the RVEs of the problem's named regions
+    zones = comm.bcast(zones, root=0)
     workers = farm.workers_per_rank(comm.size)
     if comm.rank == 0 and not resume:
         config = dict(title=title, options=options, specimen=specimen.__dict__, rve=rve, rve_field=files,
-                      versions=versions())
+                      rve_regions=zones, versions=versions())
         atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
     work = os.path.join(out, "work", f"rank{comm.rank}")
 
@@ -112,7 +115,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
         if resume:
             states = checkpoint.state_files(resume[1], gps)
         else:
-            states = field_states(gps, files, rves.assignment_seed) if len(files) > 1 else rve
+            states = gauss_point_rves(gps, files, rves, zones, specimen) if len(files) > 1 or zones else rve
         return make_farm(farm.backend, gps, states, workers, farm.dem_strain_rate, farm.relax, work,
                          tangent=farm.tangent, trials=farm.trials, dim=specimen.dim,
                          tail=farm.tail if continue_after(newton.continuation) is not None else None)
@@ -165,7 +168,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     else:
         first, history = 0, []
         acc_dev = solver.acc_dev
-        micro0 = initial_micro(files, solver.q.gps, rves.assignment_seed)
+        micro0 = initial_micro(gauss_point_rves(solver.q.gps, files, rves, zones, specimen), solver.q.gps)
         solver.set_micro(micro0)
         mean0 = {k: solver.gauss_mean(micro0[k]) for k in MEAN_MICRO}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
@@ -360,14 +363,33 @@ class Background:
             raise self._error
 
 
-def initial_micro(rves, gps, seed):
+def gauss_point_rves(gps, files, rves, zones, specimen):
+    """{gp: RVE file} of the Gauss points ``gps``: the packings ``files`` (of ``rves``, spread by
+    :mod:`coupling.rve_field`), and in each of the problem's regions (``specimen.regions()``: {name: original
+    cell indices}) that region's packings ``zones[name]``."""
+    states = field_states(gps, files, rves.assignment_seed)
+    for name, cells in (specimen.regions() if zones else {}).items():
+        if name not in zones:
+            continue
+        inside = [gp for gp in states if gp[0] in set(int(c) for c in cells)]
+        seed = rves.regions[name].assignment_seed
+        states.update(field_states(inside, zones[name], seed) if inside else {})
+    missing = sorted(set(zones) - set(specimen.regions())) if zones else []
+    if missing:
+        raise ValueError(f"RVEs.regions names {', '.join(missing)}: the problem has no such region "
+                         f"(it has {', '.join(sorted(specimen.regions())) or 'none'})")
+    return states
+
+
+def initial_micro(states, gps):
     """{key: (n,) array} of the initial micro state of the Gauss points ``gps`` (MICRO_KEYS), from the summaries
-    that ``yade_rve prepare`` wrote beside each of the packings ``rves`` (spread by :mod:`coupling.rve_field`)."""
+    that ``yade_rve prepare`` wrote beside their RVE files ``states`` ({gp: file}, or one file for all)."""
     from yade_rve.exchange import MICRO_KEYS
     from .rve_files import rve_summary
-    summaries = [rve_summary(r) for r in rves]
-    index = assignment(gps, len(rves), seed) if len(rves) > 1 else np.zeros(len(gps), dtype=int)
-    return {k: np.array([float(summaries[i].get(k, 0.0)) for i in index]) for k in MICRO_KEYS}
+    keys = [(int(c), int(k)) for c, k in gps]
+    files = [states] * len(keys) if isinstance(states, str) else [states[gp] for gp in keys]
+    summaries = {f: rve_summary(f) for f in set(files)}
+    return {k: np.array([float(summaries[f].get(k, 0.0)) for f in files]) for k in MICRO_KEYS}
 
 
 def micro_states(out, k):
@@ -385,4 +407,6 @@ def pictures(out, log):
         current().info(f"  no pictures rendered ({why}); install paraview and xvfb, then: "
             f"scripts/py -m coupling.render {out}")
     else:
-        log(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} in {time.perf_counter() - t0:.1f} s")
+        from .progress import current
+        current().info(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} "
+                       f"in {time.perf_counter() - t0:.1f} s")

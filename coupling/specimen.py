@@ -88,6 +88,11 @@ class Specimen:
     def platens(self):
         return []
 
+    def regions(self):
+        """{region name: this rank's local cell indices} of zones whose Gauss points get other RVEs
+        (``coupling.api.RVEs.regions``); none here."""
+        return {}
+
     @property
     def geometry_degree(self):
         """Degree of the mesh geometry: that of the displacement element (2 for eight- and nine-node

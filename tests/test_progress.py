@@ -9,11 +9,12 @@ import pytest
 from conftest import ENV, PY, ROOT
 
 
-def piped(out, *opts, home=None):
-    """The biaxial demo's terminal output through a pipe (a tiny run: one element of 40-disc RVEs, 3 steps)."""
+def piped(out, *opts, home=None, seed=13):
+    """The biaxial demo's terminal output through a pipe (a tiny run: one element of 40-disc RVEs, 3 steps; seeds
+    13 and 14 are prepared by no other test, so that the run prepares its RVE)."""
     env = dict(ENV, HOME=str(home)) if home else ENV
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(out), "--mesh", "1", "1", "--particles",
-                        "40", "--seed", "7", "--steps", "3", "--strain-per-step", "2e-3", "--no-micro", *opts],
+                        "40", "--seed", str(seed), "--steps", "3", "--strain-per-step", "2e-3", "--no-micro", *opts],
                        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600)
     assert p.returncode == 0, p.stdout[-3000:]
     return p.stdout
@@ -43,7 +44,7 @@ def test_a_piped_run_shows_one_line_per_step_and_no_compiler_line(tmp_path, cach
 
 @pytest.mark.slow
 def test_verbose_shows_the_iterations(tmp_path, cache):
-    text = piped(tmp_path / "v", "--verbose", "--no-reference")
+    text = piped(tmp_path / "v", "--verbose", "--no-reference", seed=14)
     assert re.search(r"iteration 1: residual", text) and "load step 2/3" in text, text
     assert len([line for line in text.splitlines() if re.match(r"step \d+/3: ", line)]) == 3, text
     assert not os.path.exists(tmp_path / "v" / "reference.csv")

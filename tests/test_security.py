@@ -65,7 +65,7 @@ def test_default_run_listens_on_no_external_interface(tmp_path, cache):
     seen, socks, t0 = [], set(), time.time()
     try:
         for line in p.stdout:
-            if "load step" in line:             # the workers are up and working
+            if line.startswith("step "):        # a load step's line: the workers are up and working
                 pids = tree(p.pid)
                 seen.append(len(pids))
                 socks |= set(listening(socket_inodes(pids)))
