@@ -56,8 +56,9 @@ def folder(out, k):
     return os.path.join(out, "checkpoints", f"{PREFIX}{k:05d}")
 
 
-def save(out, k, solver, acc_dev, history, rows, keep):
-    """Write the checkpoint of converged step k (collective); prune to the ``keep`` newest + step 1."""
+def save(out, k, solver, history, rows, keep):
+    """Write the checkpoint of converged step k (collective): the solver's state (``solver.saved_state()``, its
+    RVEs' files, the written fields' ``history``) and the response ``rows``; prune to the ``keep`` newest."""
     comm = solver.comm
     tmp = folder(out, k)
     if comm.rank == 0:
@@ -66,17 +67,7 @@ def save(out, k, solver, acc_dev, history, rows, keep):
         os.makedirs(tmp, exist_ok=True)
     comm.barrier()
     solver.farm.save_states(os.path.join(tmp, "states"))
-    arrays = dict(u=solver.u.x.array, x=solver.msh.geometry.x, stress=solver.stress_conv,
-                  tangent=solver.tangent_conv, acc_dev=acc_dev, gps=solver.q.gps,
-                  frac_prev=np.array(solver.frac_prev), relaxation_prev=np.array(solver.relaxation_prev),
-                  modulus=np.array(solver.modulus),
-                  drive_prev=np.array([] if solver.drive_prev is None else solver.drive_prev),
-                  drive_prev2=np.array([] if solver.drive_prev2 is None else solver.drive_prev2))
-    for name in ("du_prev", "du_prev2"):  # the predictor's last two converged increments
-        if getattr(solver, name) is not None:
-            arrays[name] = getattr(solver, name)
-    arrays.update({f"micro_{n}": v for n, v in solver.micro.items()})
-    arrays.update(solver.checkpoint_arrays())
+    arrays = solver.saved_state()
     for i, (t, u, cells) in enumerate(history):
         arrays[f"h{i}_t"] = np.array(t)
         arrays[f"h{i}_u"] = u

@@ -82,6 +82,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     Options must be spelled in full: argparse's abbreviations (``--rt`` for ``--rtol``) would pass the checks
     that read the command line itself (``--paper``'s defaults, the options a ``--resume`` retunes)."""
     ap.allow_abbrev = False
+    advanced = ap.add_argument_group(
+        "advanced options", "research knobs: how the RVEs are evaluated and the Newton loop iterates (the defaults "
+        "are the measured ones, benchmarks/README.md), checkpoint cadence, the step-size guard")
     ap.set_defaults(dim=dim)
     ap.add_argument("--out", default="out", help="output folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -91,7 +94,7 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--seed", type=int, default=1, help="packing seed")
     ap.add_argument("--rve-field", type=int, default=1, metavar="N",
                     help="N packings (seeds --seed ... --seed + N - 1) spread at random over the Gauss points")
-    ap.add_argument("--rve-field-seed", type=int, default=1, help="seed of the packings' assignment to Gauss points")
+    advanced.add_argument("--rve-field-seed", type=int, default=1, help="seed of the packings' assignment to Gauss points")
     ap.add_argument("--rve", default=None, help="a prepared RVE (.xml.bz2) for every Gauss point, instead of "
                                                 "preparing one from --particles/--pressure/--seed")
     ap.add_argument("--material", default=None, metavar="FILE.json",
@@ -106,43 +109,43 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--dem-strain-rate", type=float, default=1e-5,
                     help=f"largest strain per DEM step, {DEM_RATE_RANGE[0]:g} to {DEM_RATE_RANGE[1]:g} unless "
                          f"{ALLOW_LARGE_STEPS}")
-    ap.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
-    ap.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
+    advanced.add_argument("--relax", type=float, default=None, help="relax RVEs to this unbalanced force ratio")
+    advanced.add_argument("--tangent", default="eq5", choices=["eq5", "perturbation"],
                     help="RVE tangent: homogenised Eq. 5 stiffness, or finite differences (persistent backend)")
     ap.add_argument("--backend", default="persistent", help=f"RVE farm: {', '.join(BACKENDS)}")
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
-    ap.add_argument("--trials", default="fork", choices=TRIALS,
+    advanced.add_argument("--trials", default="fork", choices=TRIALS,
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
                          "RVEs (default; about 2.6 x the workers' memory while it runs), or restoring "
                          "scene-string copies (about 11 ms more per RVE and evaluation, no copies)")
     ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
     ap.add_argument("--utol", type=float, default=3e-2,
                     help="tolerance of the last displacement correction, relative to the load step's increment")
-    ap.add_argument("--continuation", default=None,
+    advanced.add_argument("--continuation", default=None,
                     help="Newton iterations after a step's first RVE evaluation: run the last quarter of that "
                          "evaluation's DEM path again towards the corrected increment (on, the default: a third "
                          "to a half of the DEM work, as accurate, measured), or restart the RVEs from their "
                          "converged states (off; the default with --relax or --tangent perturbation); N (a count): "
                          "restart for the step's first N evaluations, then continue")
-    ap.add_argument("--tail", type=float, default=TAIL,
+    advanced.add_argument("--tail", type=float, default=TAIL,
                     help="the part of an evaluation's DEM steps that a continued evaluation runs again (0 to 1; "
                          "1: the whole step again, like a restart)")
-    ap.add_argument("--branch-distance", type=float, default=NewtonOptions.branch_distance,
+    advanced.add_argument("--branch-distance", type=float, default=NewtonOptions.branch_distance,
                     help="a continued evaluation restarts the RVEs instead when the increment has moved by more "
                          "than this (relative to it) from the one its branch point lies on")
-    ap.add_argument("--extrapolation", type=float, default=NewtonOptions.extrapolation,
+    advanced.add_argument("--extrapolation", type=float, default=NewtonOptions.extrapolation,
                     help="the predictor adds this share of the change between the last two steps' increments to "
                          "the last one (0: the last one alone; where the two steps were driven alike)")
-    ap.add_argument("--carry-relaxation", type=float, default=NewtonOptions.carry_relaxation,
+    advanced.add_argument("--carry-relaxation", type=float, default=NewtonOptions.carry_relaxation,
                     help="relax the first correction of a steadily driven step by the first Aitken factor of the "
                          "step before, clipped to [1, this] (0: off)")
-    ap.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
+    advanced.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
-    ap.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
-    ap.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
+    advanced.add_argument("--max-iter", type=int, default=15, help="RVE evaluations per step before a cut")
+    advanced.add_argument("--max-cuts", type=int, default=4, help="step halvings before the run stops (0: no cutting)")
     lo, hi = DEM_RATE_RANGE
-    ap.add_argument(ALLOW_LARGE_STEPS, action="store_true",
+    advanced.add_argument(ALLOW_LARGE_STEPS, action="store_true",
                     help=(f"accept load steps above {pct(STEP_LIMIT)} strain (--strain-per-step, or a displacement "
                           "per step over the length it strains: the footing's half-width, the wall's height, the "
                           "cavity's radius, the specimen's height) and a --dem-strain-rate outside "
@@ -152,18 +155,18 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                           "whole loading at once, and an RVE evaluation runs the step's strain / --dem-strain-rate "
                           f"DEM steps; {hi:g} is the fastest DEM rate measured (already 3 % off the pure-DEM "
                           f"reference), {lo:g} a third of the finest (3e-6, no closer than 1e-5)").replace("%", "%%"))
-    ap.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
+    advanced.add_argument("--acceleration", default="aitken", choices=["aitken", "none"],
                     help="relaxation of the Newton corrections (Aitken / Irons-Tuck) or plain corrections")
-    ap.add_argument("--no-predictor", dest="predictor", action="store_false",
+    advanced.add_argument("--no-predictor", dest="predictor", action="store_false",
                     help="start each step from zero instead of the previous step's increment")
     ap.add_argument("--checkpoint-every", type=int, default=None,
                     help="checkpoint every K steps and at the last (0: none), and the last converged step "
                          "before a step is first cut; default: by wall time, see --checkpoint-minutes")
-    ap.add_argument("--checkpoint-minutes", type=float, default=10.0,
+    advanced.add_argument("--checkpoint-minutes", type=float, default=10.0,
                     help="default policy: a checkpoint once this many minutes, and at least 20 x the last "
                          "checkpoint's cost, have passed since the last one (at most 5 %% of the run); before "
                          "a step is first cut, the last converged step if 20 x that cost has passed")
-    ap.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
+    advanced.add_argument("--keep-checkpoints", type=int, default=3, help="complete checkpoints kept")
     ap.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                     help="continue the run in DIR (default: --out) from its last complete checkpoint, with its "
                          f"own options but for the tolerances and checkpoint options given with it "

@@ -87,7 +87,6 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     ``alongside`` (on every rank) runs once the run's outputs are written, while rank 0 renders the pictures:
     both take one core, which the RVE workers have left."""
     from . import checkpoint, memory
-    from yade_rve.exchange import MICRO_KEYS
     comm = MPI.COMM_WORLD
     out = os.path.abspath(outputs.folder)
     resume = checkpoint.completed(out)[-1] if resume else None
@@ -147,20 +146,9 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     if resume:
         if not np.array_equal(data["gps"], solver.q.gps):
             raise SystemExit(f"error: --resume {out}: the Gauss points differ from the checkpoint's")
-        solver.u.x.array[:] = data["u"]
-        solver.msh.geometry.x[:] = data["x"]
-        solver.stress_conv, solver.tangent_conv = data["stress"], data["tangent"]
-        solver.set_material(solver.stress_conv, solver.tangent_conv)
-        solver.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
-        solver.restore_arrays(data)
-        solver.frac_prev = float(data["frac_prev"])
-        solver.relaxation_prev = float(data.get("relaxation_prev", 1.0))  # (a checkpoint before it was kept: 1)
-        for k in ("", "2"):  # the predictor's last two converged increments and their drives (empty: none)
-            drive = data.get(f"drive_prev{k}")
-            setattr(solver, f"du_prev{k}", data.get(f"du_prev{k}"))
-            setattr(solver, f"drive_prev{k}", drive if drive is not None and drive.size else None)
+        solver.restore_state(data)
         solver.step_count = first = saved["step"]
-        solver.acc_dev = acc_dev = data["acc_dev"]
+        acc_dev = solver.acc_dev
         rows = saved["rows"]
         if not np.isfinite(getattr(solver, "time", 0.0)):  # a u-p checkpoint from before the time was kept
             solver.time = float(rows[-1].get("time", np.nan))
@@ -186,7 +174,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
         """Checkpoint converged step ``step`` (the solver's state now), timed and logged."""
         nonlocal saved, checkpoint_seconds
         tc = time.perf_counter()
-        checkpoint.save(out, step, solver, solver.acc_dev, history, rows, outputs.keep_checkpoints)
+        checkpoint.save(out, step, solver, history, rows, outputs.keep_checkpoints)
         saved, seconds = step, time.perf_counter() - tc
         policy.done(seconds)
         checkpoint_seconds += seconds

@@ -97,6 +97,41 @@ class MultiscaleSolver(Measures):
         """The Gauss points' micro state {MICRO_KEYS: (n,)}, converged (initial, resumed or committed)."""
         self.micro = micro
 
+    def saved_state(self):
+        """This rank's converged state as arrays, for a checkpoint (:meth:`restore_state` takes them back): the
+        displacement, the mesh's coordinates, the converged stress and tangent, the accumulated deviatoric strain,
+        the Gauss points, the micro state, the predictor's last two increments and their drives, the first
+        Aitken factor kept, the modulus, and a coupled problem's own (:meth:`checkpoint_arrays`)."""
+        arrays = dict(u=self.u.x.array, x=self.msh.geometry.x, stress=self.stress_conv, tangent=self.tangent_conv,
+                      acc_dev=self.acc_dev, gps=self.q.gps, frac_prev=np.array(self.frac_prev),
+                      relaxation_prev=np.array(self.relaxation_prev), modulus=np.array(self.modulus),
+                      drive_prev=np.array([] if self.drive_prev is None else self.drive_prev),
+                      drive_prev2=np.array([] if self.drive_prev2 is None else self.drive_prev2))
+        for name in ("du_prev", "du_prev2"):  # the predictor's last two converged increments
+            if getattr(self, name) is not None:
+                arrays[name] = getattr(self, name)
+        arrays.update({f"micro_{n}": v for n, v in self.micro.items()})
+        arrays.update(self.checkpoint_arrays())
+        return arrays
+
+    def restore_state(self, data):
+        """Take back the state of :meth:`saved_state` (a checkpoint's arrays of this rank; the solver made with the
+        checkpoint's modulus and the RVEs' saved files)."""
+        from yade_rve.exchange import MICRO_KEYS
+        self.u.x.array[:] = data["u"]
+        self.msh.geometry.x[:] = data["x"]
+        self.stress_conv, self.tangent_conv = data["stress"], data["tangent"]
+        self.set_material(self.stress_conv, self.tangent_conv)
+        self.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
+        self.restore_arrays(data)
+        self.frac_prev = float(data["frac_prev"])
+        self.relaxation_prev = float(data.get("relaxation_prev", 1.0))  # (a checkpoint before it was kept: 1)
+        for k in ("", "2"):  # the predictor's last two converged increments and their drives (empty: none)
+            drive = data.get(f"drive_prev{k}")
+            setattr(self, f"du_prev{k}", data.get(f"du_prev{k}"))
+            setattr(self, f"drive_prev{k}", drive if drive is not None and drive.size else None)
+        self.acc_dev = data["acc_dev"]
+
     def checkpoint_arrays(self):
         """Arrays of this rank's state beyond the mechanics', for checkpoints (restored by restore_arrays)."""
         return {}
