@@ -20,8 +20,8 @@ RESULTS = os.path.join(ROOT, "benchmarks", "results")
 
 
 def main():
-    from coupling.biaxial import deviations
-    from yade_rve.files import read_csv
+    from coupling.scenes.biaxial import deviations
+    from yade_rve.file_io import read_csv
     py = os.path.join(ROOT, "scripts", "py")
     with tempfile.TemporaryDirectory() as work:
         out = os.path.join(work, "se")
@@ -44,7 +44,7 @@ def main():
             rows.append(dict(up_to_axial_strain=strain, qp_rms_multiscale_vs_dem=rms, ev_max_multiscale_vs_dem=dev,
                              qp_rms_dem_vs_dem=rms_r, ev_max_dem_vs_dem=dev_r))
             print(", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()))
-        from yade_rve.files import write_csv
+        from yade_rve.file_io import write_csv
         write_csv(os.path.join(RESULTS, "accuracy.csv"), rows)
         shutil.copyfile(os.path.join(out, "response.png"), os.path.join(RESULTS, "accuracy.png"))
 

@@ -24,7 +24,7 @@ from runner import RESULTS, ROOT, write_rows  # noqa: E402
 
 
 def cavity(checkout, out):
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     cmd = [os.path.join(checkout, "scripts", "py"), os.path.join(checkout, "demos", "cavity_inflation.py"),
            "--out", out, "--overwrite", "--no-micro"]
     print("running", " ".join(cmd), flush=True)
@@ -58,7 +58,7 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     sys.path.insert(0, ROOT)
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for name, style in (("consistent", "C0o-"), ("previous", "C3s--")):
         if name in runs:

@@ -3,7 +3,7 @@ the time step.  Prints and saves results/consolidation.csv and .png.
 
 Errors at T = 0.1, 0.3 and 0.6: the pore pressure's largest deviation along the column's axis relative to
 the initial excess p0, and the settlement's relative deviation, against the series solution
-(coupling/consolidation.py).  Mesh study at dT = 0.0005; time-step study on 32 elements.
+(coupling/scenes/consolidation.py).  Mesh study at dT = 0.0005; time-step study on 32 elements.
 """
 import csv
 import os
@@ -13,7 +13,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from benchmarks.runner import RESULTS  # noqa: E402
-from coupling.consolidation import Column, errors, run_column  # noqa: E402
+from coupling.scenes.consolidation import Column, errors, run_column  # noqa: E402
 
 FACTORS = (0.1, 0.3, 0.6)
 

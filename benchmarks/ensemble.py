@@ -35,7 +35,7 @@ def at_levels(data, column):
 def run_seed(seed, work):
     """(multiscale, pure DEM) curves {qp, ev} at LEVELS and the wall seconds for one packing seed."""
     import subprocess
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     out = os.path.join(work, f"seed{seed}")
     cmd = [PY, os.path.join(ROOT, "demos", "single_element.py"), "--out", out, "--overwrite", "--seed", str(seed),
            "--steps", "100", "--strain-per-step", "1e-3", "--no-micro", "--checkpoint-every", "0"]
@@ -73,7 +73,7 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     sys.path.insert(0, ROOT)
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     x = 100 * np.array([r["axial_strain"] for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for a, q, scale, label in ((ax[0], "qp", 1, "q/p"), (ax[1], "ev", 100, "volumetric strain (%)")):

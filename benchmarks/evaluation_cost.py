@@ -95,7 +95,7 @@ def one_repeat(rves):
 def main(n=256, repeats=5):
     from coupling.rve_files import prepared_rve
     from yade_rve.rve import RVE
-    from yade_rve.scenes import scene_string
+    from yade_rve.scene_strings import scene_string
     state = scene_string(prepared_rve(400, 1e5, 1))
     rves = [RVE(state, strain_per_step=RATE, own_scene=True, snapshots=False, tail=0.25) for _ in range(n)]
     for r in rves:  # a worker after its first commit: every scene evaluated once and kept

@@ -107,7 +107,7 @@ def main():
         done = {r["case"] for r in rows}
         old = [dict(r) for r in csv.DictReader(open(path)) if r["case"] not in done and set(r) == set(rows[0])]
         rows = [{k: (float(v) if k != "case" else v) for k, v in r.items()} for r in old] + rows
-    from yade_rve.files import write_csv
+    from yade_rve.file_io import write_csv
     write_csv(path, rows)
     plot(rows, os.path.join(RESULTS, "farm.png"))
     print("wrote", os.path.join(RESULTS, "farm.csv"))

@@ -87,7 +87,7 @@ def in_fork(rves, steps, prefaulted):
 def main(n=256, steps=10, repeats=15):
     from coupling.rve_files import prepared_rve
     from yade_rve.rve import RVE
-    from yade_rve.scenes import scene_string
+    from yade_rve.scene_strings import scene_string
     state = scene_string(prepared_rve(400, 1e5, 1))
     rves = [RVE(state, strain_per_step=3e-5, own_scene=True, snapshots=False) for _ in range(n)]
     step_all(rves, steps)  # the holder's scenes have been stepped, as a worker's are after a commit

@@ -35,7 +35,7 @@ def measure(steps=300, blocks=10):
     from coupling.rve_files import prepared_rve
     from yade_rve import deformation
     from yade_rve.rve import RVE
-    from yade_rve.scenes import scene_string
+    from yade_rve.scene_strings import scene_string
     from yade_rve.yade_env import O, Matrix3
     rve = RVE(scene_string(prepared_rve(400, 1e5, 1)), strain_per_step=3e-5, own_scene=True, snapshots=False)
     rve._activate()

@@ -18,7 +18,7 @@ def run_demo(demo, out, opts, check=True):
     """Run ``demos/<demo>.py --out OUT OPTS`` (no reference, no micro output, no checkpoints).
 
     Returns (exit code, response columns or None, timing dict or {}, log text)."""
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     cmd = [PY, os.path.join(ROOT, "demos", demo + ".py"), "--out", out, "--overwrite", "--no-reference",
            "--no-micro", "--checkpoint-every", "0", *map(str, opts)]
     print("running", demo, " ".join(map(str, opts)), flush=True)
@@ -58,14 +58,14 @@ def run_demo_here(name, *args):
 def yade_reference(rve, out, *opts):
     """Pure-DEM reference on ``rve`` (``python -m yade_rve reference``); return its columns."""
     from coupling.rve_files import yade_rve
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     yade_rve("reference", "--rve", rve, "--out", out, *opts)
     return read_csv(os.path.join(out, "response.csv"))
 
 
 def write_rows(name, rows):
     """Write ``rows`` (list of dicts) to benchmarks/results/<name> atomically; return the path."""
-    from yade_rve.files import write_csv
+    from yade_rve.file_io import write_csv
     path = os.path.join(RESULTS, name)
     write_csv(path, rows)
     print("wrote", path)

@@ -29,7 +29,7 @@ RATE = 1e-5
 def one_run(n, seed, work):
     """{level: (q/p, ev)} and timings of one packing (prepare + triaxial reference)."""
     from coupling.rve_files import yade_rve
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     import json
     rve = os.path.join(work, f"n{n}_s{seed}.xml.bz2")
     out = os.path.join(work, f"ref_n{n}_s{seed}")
@@ -72,7 +72,7 @@ def plot(rows, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     for n in sorted({r["particles"] for r in rows}):
         mine = [r for r in rows if r["particles"] == n]

@@ -59,7 +59,7 @@ def single_element_options(s):
 
 
 def measure(name, knob, value, demo, opts, ref, work, is_default):
-    from coupling.biaxial import deviations
+    from coupling.scenes.biaxial import deviations
     code, ms, t, _ = run_demo(demo, os.path.join(work, name), opts)
     rms, dev = deviations(ms, ref)
     solve = t["wall_seconds"] - t["setup_seconds"]
@@ -226,7 +226,7 @@ def report(rows):
         print(f"{study}: default {'is' if on_front else 'is NOT'} on the Pareto front of {len(unique)} settings; "
               f"front: " + "; ".join(f"{r['knob']}={r['value']} ({r['wall_seconds']:.1f} s, "
                                      f"{100 * r['qp_rms']:.2f} %)" for r in f))
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     from runner import RESULTS
     fig.suptitle("cost and accuracy of each knob", fontsize=11)
     save_figure(fig, os.path.join(RESULTS, "speed_accuracy.png"), dpi=90)

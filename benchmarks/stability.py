@@ -157,7 +157,7 @@ def plot(runs, iters):
         ax.set_ylabel(f"RVE evaluations per load step (step {steps[len(steps) // 2]:g})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     from runner import RESULTS
     save_figure(fig, os.path.join(RESULTS, "stability.png"), dpi=85)
     print("wrote", os.path.join(RESULTS, "stability.png"))

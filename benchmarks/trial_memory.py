@@ -1,4 +1,4 @@
-"""How much memory a fork trial copies: coupling.memory's COPY_SHARE, measured.
+"""How much memory a fork trial copies: coupling.farms.trial_memory's COPY_SHARE, measured.
 
 A worker with continued evaluations (the default) holds, while an evaluation runs, the converged RVEs (the
 holder), a fork that ran every RVE to its step's branch point and a fork of that which runs the rest (the
@@ -35,7 +35,7 @@ def chain(rves, step):
     """(private MB of the holder before it forks, the copies (private dirty MB) of the branch-point fork and
     of the trial fork, the three processes' proportional set size (MB) summed), measured while all three
     live, as in a worker's evaluation."""
-    from coupling.memory import rollup_mb
+    from coupling.farms.trial_memory import rollup_mb
     holder = os.getpid()
     before = rollup_mb(holder, "Private_Clean", "Private_Dirty")
     r, w = os.pipe()
@@ -65,7 +65,7 @@ def chain(rves, step):
 def main():
     from coupling.rve_files import prepared_rve
     from yade_rve.rve import RVE
-    from yade_rve.scenes import scene_string
+    from yade_rve.scene_strings import scene_string
     from runner import RESULTS, read_rows
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2, help="2: 400-disc RVEs; 3: 1000-sphere RVEs")

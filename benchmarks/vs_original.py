@@ -83,7 +83,7 @@ def project_rve(src, work):
 
 def run_project(rve, out):
     """(wall seconds of the whole command, RVE evaluations, axial strain, q/p, timing) of demos/biaxial.py."""
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     import json
     cmd = [PY, os.path.join(ROOT, "demos", "biaxial.py"), "--out", out, "--overwrite", "--rve", rve, "--mesh", "2", "4",
            "--steps", str(STEPS), "--strain-per-step", "1e-3", "--particles", "400", "--rtol", "1e-3",
@@ -126,7 +126,7 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from yade_rve.files import save_figure
+    from yade_rve.file_io import save_figure
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     ax[0].plot(-100 * ea_orig, qp_orig, "s-", label="original FEMxDEM")
     ax[0].plot(-100 * ea_proj, qp_proj, "o--", label="femxdem")

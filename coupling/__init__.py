@@ -55,6 +55,6 @@ if "OMPI_COMM_WORLD_SIZE" not in os.environ:
     os.environ.setdefault("OMPI_MCA_btl", "self,vader")
 
 # the libraries' INFO chatter (dolfinx's compiler commands) to the run's log, not the terminal
-from .progress import install_library_log  # noqa: E402
+from coupling.progress import install_library_log  # noqa: E402
 
 install_library_log()

@@ -39,7 +39,7 @@ class RVEs:
 
     def prepared(self, dim):
         """The RVE files (prepared into the cache where needed), one per packing; ``dim`` 2 or 3."""
-        from .rve_files import prepared_rve
+        from coupling.rve_files import prepared_rve
         return [self.file if self.file and i == 0 else
                 prepared_rve(self.particles, self.pressure, self.seed + i, loose=self.loose, dim=dim,
                              material=self.material)
@@ -106,8 +106,8 @@ def solve(problem, steps, rves=None, farm=None, newton=None, outputs=None, title
     choices for config.json (the command line's; default: these objects'); ``retuned``: {option: (old, new)}
     a resume changed.  Returns the response rows."""
     from dataclasses import asdict
-    from .newton import NewtonOptions
-    from .run import run_problem
+    from coupling.newton import NewtonOptions
+    from coupling.run import run_problem
     rves, farm = rves or RVEs(), farm or Farm()
     newton, outputs = newton or NewtonOptions(), outputs or Outputs()
     if options is None:

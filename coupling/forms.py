@@ -15,7 +15,7 @@ import dolfinx.fem.petsc  # noqa: F401 (fem.petsc)
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .voigt import strain_voigt
+from coupling.voigt import strain_voigt
 
 
 @dataclass

@@ -8,8 +8,8 @@ from mpi4py import MPI
 
 from yade_rve.exchange import TAIL, TRIALS
 
-from .farms import BACKENDS
-from .newton import NewtonOptions, continue_after
+from coupling.farms import BACKENDS
+from coupling.newton import NewtonOptions, continue_after
 
 
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
@@ -225,7 +225,7 @@ def add_paper_option(ap, paper, argv, what, quick=None):
 def run_objects(args):
     """The public API's objects (coupling.api) that the demo options ``args`` (validated) describe: {rves, farm,
     newton, outputs}."""
-    from .api import Farm, Outputs, RVEs
+    from coupling.api import Farm, Outputs, RVEs
     rves = RVEs(particles=args.particles, pressure=getattr(args, "rve_pressure", None) or args.pressure,
                 seed=args.seed, loose=getattr(args, "loose", False), packings=getattr(args, "rve_field", 1),
                 assignment_seed=getattr(args, "rve_field_seed", 1), file=args.rve,
@@ -379,11 +379,11 @@ def _check(args, increments=None):
         bad("--workers", f"must be at least 1, got {args.workers}")
     check_steps(args, increments(args) if increments else ())  # before --rve's summary (a YADE process)
     if args.rve is not None:
-        from yade_rve.files import rve_file_problem
+        from yade_rve.file_io import rve_file_problem
         problem = rve_file_problem(args.rve)
         if problem:
             bad("--rve", f"{args.rve}: {problem}")
-        from .rve_files import rve_summary
+        from coupling.rve_files import rve_summary
         try:  # a scene made elsewhere gets its summary computed (yade_rve summary, about a second)
             rve_dim = rve_summary(args.rve).get("dim", 2)
         except RuntimeError as e:
@@ -417,7 +417,7 @@ def _check(args, increments=None):
         args.out = args.resume
     out = os.path.abspath(args.out)
     if args.resume:
-        from . import checkpoint
+        from coupling.io import checkpoint
         if not checkpoint.completed(out):
             bad("--resume", f"{out} holds no complete checkpoint")
         saved = json.load(open(os.path.join(out, "config.json")))["options"]

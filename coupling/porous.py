@@ -28,7 +28,7 @@ from dolfinx.cpp.la.petsc import get_local_vectors, scatter_local_vectors
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .solver import MultiscaleSolver
+from coupling.solver import MultiscaleSolver
 
 KOZENY_CARMAN_PREFACTOR = 1e-3 ** 2 / (180 * 8.9e-4)  # m^2/(Pa s): d = 1 mm, water's viscosity (the authors')
 

@@ -13,7 +13,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from . import voigt
+from coupling import voigt
 
 
 class QuadratureMap:

@@ -1,9 +1,9 @@
 """A multiscale run from start to end (or, with ``--resume``, from its last checkpoint): the load steps,
-their progress lines and the outputs of :mod:`coupling.outputs`.
+their progress lines and the outputs of :mod:`coupling.io.outputs`.
 
 Output folder contents: ``response.csv``, ``config.json`` (the full configuration and software versions),
 ``fields.xdmf`` + ``.h5``, ``checkpoints/step_KKKKK/`` (by wall time, or every ``checkpoint_every`` steps:
-the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.checkpoint`),
+the converged RVE states ``states/*.xml.bz2`` and the FEM state; see :mod:`coupling.io.checkpoint`),
 ``timing.json``, ``micro/``, ``logs/``.
 """
 import json
@@ -14,16 +14,16 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from yade_rve.files import atomic_write_text
+from yade_rve.file_io import atomic_write_text
 
-from .cpu_time import cpu_counters, cpu_shares
-from .farms import FarmError, make_farm
-from .newton import NonConvergence, continue_after
-from .options import TOLERANCES, flags
-from .progress import Console, log_path
-from .outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
-from .rve_field import field_states
-from .solver import MultiscaleSolver
+from coupling.cpu_time import cpu_counters, cpu_shares
+from coupling.farms import FarmError, make_farm
+from coupling.newton import NonConvergence, continue_after
+from coupling.options import TOLERANCES, flags
+from coupling.progress import Console, log_path
+from coupling.io.outputs import FieldWriter, cell_fields, emptied, micro_output, versions, write_response
+from coupling.rve_field import field_states
+from coupling.solver import MultiscaleSolver
 
 
 # the micro state's columns of response.csv: means over the domain (weighted by the Gauss points' current volumes)
@@ -63,8 +63,8 @@ def retuned_config(out, step, retuned):
 def run(specimen, args, title, alongside=None):
     """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen`` with a demo's command-line
     options ``args`` (:func:`coupling.options.run_objects` makes the API's objects of them); return the rows."""
-    from .api import solve
-    from .options import run_objects
+    from coupling.api import solve
+    from coupling.options import run_objects
     objects = run_objects(args)
     return solve(specimen, args.steps, title=title, resume=bool(args.resume), alongside=alongside,
                  options=vars(args), retuned=getattr(args, "retuned", {}), **objects)
@@ -86,7 +86,8 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
 
     ``alongside`` (on every rank) runs once the run's outputs are written, while rank 0 renders the pictures:
     both take one core, which the RVE workers have left."""
-    from . import checkpoint, memory
+    from coupling.io import checkpoint
+    from coupling.farms import trial_memory
     comm = MPI.COMM_WORLD
     out = os.path.abspath(outputs.folder)
     resume = checkpoint.completed(out)[-1] if resume else None
@@ -137,7 +138,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
                           options=opts, log=detail, platens=specimen.platens(), **solver_options)
     solver.observers = observers
     try:
-        memory.check_trials(solver.farm, comm)  # before any step: a run too large for fork trials stops here
+        trial_memory.check_trials(solver.farm, comm)  # before any step: a run too large for fork trials stops here
     except SystemExit:
         solver.close()
         raise
@@ -373,7 +374,7 @@ def initial_micro(states, gps):
     """{key: (n,) array} of the initial micro state of the Gauss points ``gps`` (MICRO_KEYS), from the summaries
     that ``yade_rve prepare`` wrote beside their RVE files ``states`` ({gp: file}, or one file for all)."""
     from yade_rve.exchange import MICRO_KEYS
-    from .rve_files import rve_summary
+    from coupling.rve_files import rve_summary
     keys = [(int(c), int(k)) for c, k in gps]
     files = [states] * len(keys) if isinstance(states, str) else [states[gp] for gp in keys]
     summaries = {f: rve_summary(f) for f in set(files)}
@@ -386,15 +387,15 @@ def micro_states(out, k):
 
 
 def pictures(out, log):
-    """Render the last step with ParaView (coupling.render) if it can run here; else say how."""
-    from . import render
+    """Render the last step with ParaView (coupling.io.render) if it can run here; else say how."""
+    from coupling.io import render
     t0 = time.perf_counter()
     pngs, why = render.render(out)
     if why:
-        from .progress import current
+        from coupling.progress import current
         current().info(f"  no pictures rendered ({why}); install paraview and xvfb, then: "
-            f"scripts/py -m coupling.render {out}")
+            f"scripts/py -m coupling.io.render {out}")
     else:
-        from .progress import current
+        from coupling.progress import current
         current().info(f"  rendered {len(pngs)} pictures into {os.path.join(out, 'render')} "
                        f"in {time.perf_counter() - t0:.1f} s")

@@ -9,10 +9,10 @@ import subprocess
 import sys
 import time
 
-from yade_rve.files import atomic_write_text, fast_copy_path
+from yade_rve.file_io import atomic_write_text, fast_copy_path
 from yade_rve.materials import cache_key, complete
 
-from .farms import ROOT, worker_env
+from coupling.farms import ROOT, worker_env
 
 PROGRESS = "PROGRESS "  # the prefix of yade_rve's progress lines (yade_rve.packing.report)
 
@@ -75,7 +75,7 @@ def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None)
     ``material``: a dict of yade_rve.materials parameters (default: Guo & Zhao's).  The cache entry is
     named by every input of the preparation and by the recipe's source (``yade_rve.materials.cache_key``),
     so a changed parameter or an edited recipe prepares a new RVE.  Preparing also writes the file's
-    fast-loading copy (``.scene``, see ``yade_rve.scenes.scene_string``); an entry without one is prepared
+    fast-loading copy (``.scene``, see ``yade_rve.scene_strings.scene_string``); an entry without one is prepared
     again (a seed always gives the same file).  ``dim`` 2: discs, 3: spheres."""
     material = complete(material)
     kind = ("loose" if loose else "dense") + ("_3d" if dim == 3 else "")
@@ -84,7 +84,7 @@ def prepared_rve(particles, pressure, seed=1, loose=False, dim=2, material=None)
     if not (os.path.exists(path) and os.path.exists(fast_copy_path(path))):
         spec = path[: -len(".xml.bz2")] + ".material.json"
         atomic_write_text(spec, json.dumps(material, indent=1))
-        from .progress import current
+        from coupling.progress import current
         console, t0 = current(), time.perf_counter()
         what = (f"{particles}-{'disc' if dim == 2 else 'sphere'} {'loose' if loose else 'dense'} RVE at "
                 f"{pressure / 1e3:g} kPa, seed {seed}")

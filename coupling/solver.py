@@ -18,12 +18,12 @@ from mpi4py import MPI
 
 from yade_rve.exchange import dem_steps_each
 
-from . import voigt
-from .conditions import Boundaries, DirichletIncrements
-from .configuration import Configuration, Measures
-from .forms import LinearizedProblem, mechanics_forms
-from .newton import NewtonLoop, NewtonOptions
-from .quadrature import QuadratureMap
+from coupling import voigt
+from coupling.conditions import Boundaries, DirichletIncrements
+from coupling.current_configuration import Configuration, Measures
+from coupling.forms import LinearizedProblem, mechanics_forms
+from coupling.newton import NewtonLoop, NewtonOptions
+from coupling.quadrature import QuadratureMap
 
 
 def _drive_scale(drive, prev):

@@ -3,7 +3,7 @@
 :class:`Specimen` is the interface (mesh, boundaries, conditions, global
 response, load control per step, when to stop, which Gauss points get micro
 output), with the rectangle helpers the 2D scenes share.  The scenes:
-:mod:`coupling.biaxial`, :mod:`coupling.simple_shear`, :mod:`coupling.cavity`.
+:mod:`coupling.scenes.biaxial`, :mod:`coupling.scenes.simple_shear`, :mod:`coupling.scenes.cavity`.
 """
 from dataclasses import dataclass
 

@@ -19,7 +19,7 @@ import argparse  # noqa: E402
 import math  # noqa: E402
 
 from coupling import options, run  # noqa: E402
-from coupling.cavity import CavitySpecimen, cavity_report  # noqa: E402
+from coupling.scenes.cavity import CavitySpecimen, cavity_report  # noqa: E402
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)

@@ -18,8 +18,8 @@ import argparse  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 from coupling import options, run  # noqa: E402
-from coupling.footing import FootingSpecimen, footing_report  # noqa: E402
-from coupling.mesh_files import MeshError  # noqa: E402
+from coupling.scenes.footing import FootingSpecimen, footing_report  # noqa: E402
+from coupling.io.mesh_files import MeshError  # noqa: E402
 
 QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 QUICK_SIZES = (0.025, 0.15)   # m: element size at the footing and far from it

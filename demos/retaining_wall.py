@@ -22,7 +22,7 @@ import copy  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 from coupling import options, run  # noqa: E402
-from coupling.retaining_wall import MODES, RetainingWallSpecimen, wall_report  # noqa: E402
+from coupling.scenes.retaining_wall import MODES, RetainingWallSpecimen, wall_report  # noqa: E402
 
 QUICK = dict(mesh=[8, 4], particles=100, steps=40, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists
@@ -67,8 +67,8 @@ def main(argv=None):
         """The earth pressures against Rankine's for the RVE's own friction angles (after the last run)."""
         if comm.rank != 0 or args.no_reference:
             return
-        from yade_rve.files import read_csv
-        from coupling.strength import rve_friction_angles
+        from yade_rve.file_io import read_csv
+        from coupling.scenes.friction_angles import rve_friction_angles
         phi_peak, phi_last = rve_friction_angles(args)
         result = wall_report(top, {m: read_csv(p) for m, p in runs.items()}, spec, phi_peak, phi_last)
         print(f"retaining wall: K at rest {result['K_at_rest']:.3f}; RVE friction angle {result['phi_peak_deg']:.1f} "

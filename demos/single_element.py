@@ -14,8 +14,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import argparse  # noqa: E402
 
 from coupling import options  # noqa: E402
-from coupling.biaxial import run_biaxial_with_reference  # noqa: E402
-from coupling.triaxial import run_triaxial_with_reference  # noqa: E402
+from coupling.scenes.biaxial import run_biaxial_with_reference  # noqa: E402
+from coupling.scenes.triaxial import run_triaxial_with_reference  # noqa: E402
 
 PARTICLES = {2: 400, 3: 1000}  # 3D: the RVE size study (benchmarks/README.md)
 

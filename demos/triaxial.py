@@ -16,7 +16,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import argparse  # noqa: E402
 
 from coupling import options  # noqa: E402
-from coupling.triaxial import run_triaxial_with_reference  # noqa: E402
+from coupling.scenes.triaxial import run_triaxial_with_reference  # noqa: E402
 
 # 500 spheres: 5 % seed-to-seed q/p scatter (README)
 QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)

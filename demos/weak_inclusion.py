@@ -16,8 +16,8 @@ import numpy as np
 from mpi4py import MPI
 
 from coupling.api import Farm, Outputs, RVEs, solve
-from coupling.biaxial import BiaxialSpecimen
-from coupling.mesh_files import model_mesh
+from coupling.scenes.biaxial import BiaxialSpecimen
+from coupling.io.mesh_files import model_mesh
 from coupling.newton import NewtonOptions
 
 WIDTH, HEIGHT = 0.05, 0.10                   # m

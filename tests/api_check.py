@@ -4,7 +4,7 @@ import json
 import sys
 
 from coupling.api import Farm, Observer, Outputs, RVEs, solve
-from coupling.biaxial import BiaxialSpecimen
+from coupling.scenes.biaxial import BiaxialSpecimen
 from coupling.newton import NewtonOptions
 
 

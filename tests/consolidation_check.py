@@ -8,7 +8,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from mpi4py import MPI  # noqa: E402
 
-from coupling.consolidation import Column, errors, run_column  # noqa: E402
+from coupling.scenes.consolidation import Column, errors, run_column  # noqa: E402
 
 
 def main(cells, dT):

@@ -35,11 +35,11 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from mpi4py import MPI  # noqa: E402
 
-from coupling.elastic_farm import ElasticFarm  # noqa: E402
+from coupling.farms.elastic import ElasticFarm  # noqa: E402
 from coupling.conditions import Dirichlet, Pressure  # noqa: E402
 from coupling.newton import NewtonOptions  # noqa: E402
 from coupling.solver import MultiscaleSolver  # noqa: E402
-from coupling.biaxial import BiaxialSpecimen  # noqa: E402
+from coupling.scenes.biaxial import BiaxialSpecimen  # noqa: E402
 from coupling.specimen import rectangle_edges, rectangle_mesh  # noqa: E402
 
 comm = MPI.COMM_WORLD
@@ -168,7 +168,7 @@ def undrained_closed_form(ey, p_total, p0, storage):
 
 def undrained():
     from coupling.porous import PoreFluid
-    from coupling.undrained import SaturatedBiaxialSpecimen
+    from coupling.scenes.undrained import SaturatedBiaxialSpecimen
     p_total, p0, n, k_f = 2e5, 1e5, 0.3, 3e6  # K_f / n = 1e7 Pa, between lam and lam + 2 mu of the skeleton
     fluid = PoreFluid(pore_pressure=p0, bulk_modulus=k_f, permeability=1e-8, time_step=1.0, kozeny_carman=False,
                       porosity=n)
@@ -203,7 +203,7 @@ def undrained():
 
 
 def triaxial():
-    from coupling.triaxial import TriaxialSpecimen
+    from coupling.scenes.triaxial import TriaxialSpecimen
     p = 2e4
     spec = TriaxialSpecimen(nx=2, ny=2, nz=3, pressure=p, strain_per_step=1e-3, rough=False,
                             element=(family, degree), qdegree=qdegree)
@@ -228,9 +228,9 @@ def triaxial():
 def follow():
     from dolfinx import fem
     from coupling.conditions import Boundaries
-    from coupling.configuration import Configuration
-    from coupling.retaining_wall import RetainingWallSpecimen
-    from coupling.triaxial import TriaxialSpecimen
+    from coupling.current_configuration import Configuration
+    from coupling.scenes.retaining_wall import RetainingWallSpecimen
+    from coupling.scenes.triaxial import TriaxialSpecimen
     a, out = 0.1, {}
     for name, spec in (("retaining_wall", RetainingWallSpecimen(nx=3, ny=2)),
                        ("triaxial_h20", TriaxialSpecimen(nx=2, ny=1, nz=2, element=("S", 2)))):

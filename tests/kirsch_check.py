@@ -35,7 +35,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from mpi4py import MPI  # noqa: E402
 
 from coupling.conditions import Dirichlet  # noqa: E402
-from coupling.elastic_farm import ElasticFarm  # noqa: E402
+from coupling.farms.elastic import ElasticFarm  # noqa: E402
 from coupling.newton import NewtonOptions  # noqa: E402
 from coupling.solver import MultiscaleSolver  # noqa: E402
 
@@ -125,7 +125,7 @@ def plate_model(gmsh, h_hole, h_far):
 
 def plate_mesh():
     import gmsh
-    from coupling import mesh_files
+    from coupling.io import mesh_files
     gmsh.initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)

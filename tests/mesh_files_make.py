@@ -10,7 +10,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import gmsh  # noqa: E402
 
-from coupling.footing import footing_model  # noqa: E402
+from coupling.scenes.footing import footing_model  # noqa: E402
 
 kind, path = sys.argv[1], sys.argv[2]
 gmsh.initialize()

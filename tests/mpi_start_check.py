@@ -14,7 +14,7 @@ import argparse  # noqa: E402
 
 from mpi4py import MPI  # noqa: E402
 
-from coupling import options  # noqa: E402
+from coupling import options
 
 case, out = sys.argv[1], sys.argv[2]
 comm = MPI.COMM_WORLD

@@ -1,4 +1,4 @@
-"""Terzaghi's column (coupling.consolidation, elastic test double) with every load step cut once, for
+"""Terzaghi's column (coupling.scenes.consolidation, elastic test double) with every load step cut once, for
 tests/test_newton.py: the cut run (time step dt, each step failing at full size and solved as two halves) and
 the uncut run of time step dt / 2 integrate the same sub-steps, so their pore pressures and times must agree.
 Prints one RESULT json: per run the pore pressures on the axis and the solver's time after each step."""
@@ -9,8 +9,8 @@ import numpy as np
 from mpi4py import MPI
 
 from coupling.conditions import Dirichlet, Pressure
-from coupling.consolidation import Column
-from coupling.elastic_farm import ElasticFarm
+from coupling.scenes.consolidation import Column
+from coupling.farms.elastic import ElasticFarm
 from coupling.newton import NewtonLoop, NewtonOptions
 from coupling.porous import PoreFluid, PoroSolver
 from coupling.specimen import rectangle_edges, rectangle_mesh

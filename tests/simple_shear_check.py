@@ -1,6 +1,6 @@
 """The simple-shear box's walls on the elastic test double, for tests/test_cyclic.py-style checks: a 3 x 2 mesh
 under a top pressure the unstressed double must settle under (1 % vertical strain), then sheared in steps,
-through the specimen's own control (coupling.simple_shear).  Prints one RESULT json: per step, the largest
+through the specimen's own control (coupling.scenes.simple_shear).  Prints one RESULT json: per step, the largest
 distance of a side node's horizontal displacement from the straight wall through its hinge and its top corner,
 the corners' horizontal displacement against the top platen's, both relative to the top's displacement, and
 how far the sides' prescribed share of the top's increment at the top corners is from 1 (the top's own).
@@ -11,9 +11,9 @@ import json
 import numpy as np
 from mpi4py import MPI
 
-from coupling.elastic_farm import ElasticFarm
+from coupling.farms.elastic import ElasticFarm
 from coupling.newton import NewtonOptions
-from coupling.simple_shear import SimpleShearSpecimen
+from coupling.scenes.simple_shear import SimpleShearSpecimen
 from coupling.solver import MultiscaleSolver
 
 comm = MPI.COMM_WORLD

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_py
-from yade_rve.files import read_csv
+from yade_rve.file_io import read_csv
 
 
 @pytest.mark.slow

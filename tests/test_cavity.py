@@ -17,7 +17,7 @@ def area(msh):
 
 def test_mesh_radii_area_element_type_and_tags():
     from dolfinx import mesh as dmesh
-    from coupling.cavity import CavitySpecimen, quarter_annulus
+    from coupling.scenes.cavity import CavitySpecimen, quarter_annulus
     exact = np.pi / 4 * (R_OUT ** 2 - R_IN ** 2)
     errors = {}
     for n in (8, 16):
@@ -37,7 +37,7 @@ def test_mesh_radii_area_element_type_and_tags():
     counts = {name: len(dmesh.locate_entities_boundary(msh, tdim - 1, m)) for name, m in spec.boundaries().items()}
     assert counts == {"inner": 5, "outer": 5, "left": 6, "bottom": 6}
     # graded towards the cavity: radial sizes grow outwards, first ring thinnest
-    from coupling.cavity import ring_radii
+    from coupling.scenes.cavity import ring_radii
     for grading in (None, 5.0):
         radii = ring_radii(R_IN, R_OUT, 6, grading)
         sizes = np.diff(radii)
@@ -47,8 +47,8 @@ def test_mesh_radii_area_element_type_and_tags():
 
 @pytest.mark.parametrize("element,qdegree", [(("S", 2), 2), (("CG", 2), 4)])
 def test_elastic_solver_reproduces_lame(element, qdegree):
-    from coupling.cavity import CavitySpecimen, lame_radial_displacement
-    from coupling.elastic_farm import ElasticFarm
+    from coupling.scenes.cavity import CavitySpecimen, lame_radial_displacement
+    from coupling.farms.elastic import ElasticFarm
     from coupling.solver import MultiscaleSolver
     young, nu, u_c = 1e7, 0.3, 1e-4
     spec = CavitySpecimen(nr=8, nt=8, inflation=u_c, steps=1, element=element, qdegree=qdegree)
@@ -96,7 +96,7 @@ def test_elastic_solver_reproduces_lame(element, qdegree):
 
 @pytest.mark.slow
 def test_short_multiscale_cavity_run(tmp_path, cache):
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     out = tmp_path / "cavity"
     run_py(ROOT / "demos" / "cavity_inflation.py", "--out", out, "--mesh", 2, 2, "--particles", 60,
            "--steps", 3, "--inflation", 0.0006, timeout=900)
@@ -124,7 +124,7 @@ def test_bad_cavity_options_exit_2_naming_the_input(tmp_path, opts, name):
 @pytest.mark.slow
 def test_two_ranks_give_the_serial_cavity_response(tmp_path, cache):
     """Nine-node geometry with serendipity dofs, partitioned over 2 MPI ranks: the serial response."""
-    from yade_rve.files import read_csv
+    from yade_rve.file_io import read_csv
     opts = ("--mesh", 2, 2, "--particles", 60, "--steps", 2, "--inflation", 0.0004, "--workers", 1, "--no-micro")
     for name, mpi in (("serial", 0), ("ranks2", 2)):
         run_py(ROOT / "demos" / "cavity_inflation.py", "--out", tmp_path / name, *opts, mpi=mpi, timeout=900)

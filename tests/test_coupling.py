@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import ENV, PY, ROOT, check_one_dataset_per_step, fields_as_read, run_py, shutil_which
-from yade_rve.files import read_csv
+from yade_rve.file_io import read_csv
 
 
 def elastic(check, *element, mpi=0):
@@ -189,7 +189,7 @@ def test_yade_workers_remove_their_temporary_folders(short_run):
 
 @pytest.mark.slow
 def test_pictures_of_the_last_step_are_rendered(short_run):
-    """The run ends with ParaView renders (coupling.render, pvpython on its own Xvfb): the deformed specimen
+    """The run ends with ParaView renders (coupling.io.render, pvpython on its own Xvfb): the deformed specimen
     coloured by three cell fields and the force chains of the micro output's RVEs at the last step."""
     import matplotlib.image
     out, log = short_run
@@ -204,11 +204,11 @@ def test_pictures_of_the_last_step_are_rendered(short_run):
 
 
 def test_each_render_gets_its_own_x_server_and_a_failed_one_is_named():
-    """coupling.render.display: two at once get different displays (Xvfb -displayfd picks a free one), each
+    """coupling.io.render.display: two at once get different displays (Xvfb -displayfd picks a free one), each
     served by a live Xvfb (its socket accepts a connection) that is stopped on exit; an Xvfb that cannot start raises
     OSError with Xvfb's own message."""
     import socket
-    from coupling.render import display
+    from coupling.io.render import display
 
     def serving(d):
         with socket.socket(socket.AF_UNIX) as c:
@@ -268,7 +268,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
     of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero)."""
     log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3")
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
-    from coupling.biaxial import deviations
+    from coupling.scenes.biaxial import deviations
     rms, dev_ev = deviations(ms, ref)
     assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)
     assert "q/p RMS deviation" in log and (tmp_path / "se" / "response.png").stat().st_size > 10000
@@ -497,7 +497,7 @@ def test_3d_single_element_matches_pure_dem(tmp_path, cache):
     """One brick of eight 1000-sphere RVEs between smooth platens against the pure-DEM triaxial test of the
     same RVE, to the peak (0.35 %) plus 1 % of axial strain: q/p RMS 1.7 %, volumetric strain 0.03 %
     (measured); floors 2 % and 0.1 %."""
-    from coupling.biaxial import deviations
+    from coupling.scenes.biaxial import deviations
     out = tmp_path / "se3"
     log = demo("single_element.py", out, "--dim", 3, "--steps", 13, "--strain-per-step", 1e-3, "--no-micro")
     assert "1 x 1 x 1 elements, 1000-sphere RVEs" in log
@@ -688,7 +688,7 @@ def test_checkpoint_policy_keeps_unscheduled_checkpoints_within_its_budget():
     checkpoint's cost has passed since it (within 5 % of the run), always with a forced step interval, never
     with --checkpoint-every 0; a scheduled checkpoint by wall time waits for the minutes as well."""
     from mpi4py import MPI
-    from coupling.checkpoint import Policy
+    from coupling.io.checkpoint import Policy
     now = [0.0]
     policy = Policy(None, 10.0, 4, 2, MPI.COMM_SELF)  # first estimate: 4 states x 0.35 s / 2 writers = 0.7 s
     policy.clock = lambda: now[0]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_py
-from yade_rve.files import read_csv
+from yade_rve.file_io import read_csv
 
 DEMO = ROOT / "demos" / "cyclic_simple_shear.py"
 
@@ -63,7 +63,7 @@ def test_single_element_stress_controlled_cyclic_agrees_with_pure_dem(tmp_path, 
     vertical-strain range.  (Measured: shear stress RMS 3.2 % against 3.6 % between the pure-DEM runs; vertical
     strain RMS 6e-5 against 2.5e-4, range 1.6e-3.  The top held instead, 7.9e-4 off.  The normal stress is not
     compared: the FEM's is the pressure at convergence, the reference's its servo's.)"""
-    from coupling.simple_shear import cyclic_deviations, path_length
+    from coupling.scenes.simple_shear import cyclic_deviations, path_length
     from coupling.rve_files import prepared_rve
     out = tmp_path / "se"
     run_py(DEMO, "--out", out, "--single-element", "--amplitude", 2e4, "--cycles", 1, "--strain-per-step", 2e-3,
@@ -92,7 +92,7 @@ def test_single_element_stress_controlled_cyclic_agrees_with_pure_dem(tmp_path, 
 def test_liquefied_flag_is_set_by_the_first_step_below_five_percent_and_kept():
     """The flag of a hand-made mean-stress history (p0 = 100 kPa): 5 kPa exactly is not below 5 %, 4.9 kPa is,
     and the flag stays set when p recovers; a resumed run finds the same step from its rows."""
-    from coupling.simple_shear import SimpleShearSpecimen
+    from coupling.scenes.simple_shear import SimpleShearSpecimen
     spec = SimpleShearSpecimen(constant_volume=True, amplitude=0.02)
     history = [1e5, 6e4, 5e3, 4.9e3, 2e4, 1e3]
     rows, lines = [], []
@@ -121,9 +121,9 @@ def test_cyclic_simple_shear_of_the_elastic_double_finds_the_interior_nodes():
     from mpi4py import MPI
     from scipy.linalg import logm, polar
     from coupling.conditions import Dirichlet
-    from coupling.elastic_farm import ElasticFarm
+    from coupling.farms.elastic import ElasticFarm
     from coupling.newton import NewtonOptions
-    from coupling.simple_shear import SimpleShearSpecimen
+    from coupling.scenes.simple_shear import SimpleShearSpecimen
     from coupling.solver import MultiscaleSolver
     young, nu, p = 1e7, 0.3, 1e5
     spec = SimpleShearSpecimen(nx=3, ny=3, pressure=p, amplitude=0.02, cycles=2, shear_per_step=3e-3,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import ENV, PY, ROOT
-from yade_rve.files import read_csv
+from yade_rve.file_io import read_csv
 
 # no checkpoints; the step-1 states saved for the micro output are the recovery base: a fault in step 3
 # must replay step 2 on the restarted worker
@@ -241,7 +241,7 @@ def test_failure_after_an_accepted_sub_step_resumes_from_the_step_before(tmp_pat
 
 
 def test_a_run_too_large_for_fork_trials_stops_before_its_first_step(tmp_path, cache):
-    """Fork trials copy the workers' RVE memory while an evaluation runs (coupling.memory).  With less memory
+    """Fork trials copy the workers' RVE memory while an evaluation runs (coupling.farms.trial_memory).  With less memory
     available than one copy (FEMXDEM_MEMORY_AVAILABLE_MB = 1 stands in for a full machine) the run stops once
     the workers hold their RVEs, before step 1: exit 2, naming --trials restore, no response written.  With
     --trials restore (no copies) the same run completes."""

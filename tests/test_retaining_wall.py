@@ -6,8 +6,8 @@ import subprocess
 import pytest
 
 from conftest import PY, ROOT, ENV, run_py
-from coupling.retaining_wall import graded_rows, rankine
-from yade_rve.files import read_csv
+from coupling.scenes.retaining_wall import graded_rows, rankine
+from yade_rve.file_io import read_csv
 
 
 def test_rankine_and_graded_rows():

@@ -21,13 +21,13 @@ def demo_module(name):
 def scene_specimens():
     """(label, specimen) for the meshes the demos build: quick defaults, --paper, single elements and the meshes
     the tests run (their sizes from the demos' own QUICK and PAPER tables)."""
-    from coupling.biaxial import BiaxialSpecimen
-    from coupling.cavity import CavitySpecimen
-    from coupling.footing import FootingSpecimen
-    from coupling.retaining_wall import RetainingWallSpecimen
-    from coupling.simple_shear import SimpleShearSpecimen
-    from coupling.triaxial import TriaxialSpecimen
-    from coupling.undrained import SaturatedBiaxialSpecimen
+    from coupling.scenes.biaxial import BiaxialSpecimen
+    from coupling.scenes.cavity import CavitySpecimen
+    from coupling.scenes.footing import FootingSpecimen
+    from coupling.scenes.retaining_wall import RetainingWallSpecimen
+    from coupling.scenes.simple_shear import SimpleShearSpecimen
+    from coupling.scenes.triaxial import TriaxialSpecimen
+    from coupling.scenes.undrained import SaturatedBiaxialSpecimen
     out = []
     for name, make, extra in (("biaxial", BiaxialSpecimen, [[1, 1], [1, 2]]),
                               ("undrained_biaxial", SaturatedBiaxialSpecimen, [[1, 1]]),
@@ -99,8 +99,8 @@ def test_response_means_are_weighted_by_the_gauss_points_volumes(grading):
     points against the closed form (r_out^2 + r_in^2) / 4 of the area mean; the unweighted mean over-weights
     the fine rings by far more than the tolerance."""
     from mpi4py import MPI
-    from coupling.cavity import CavitySpecimen
-    from coupling.elastic_farm import ElasticFarm
+    from coupling.scenes.cavity import CavitySpecimen
+    from coupling.farms.elastic import ElasticFarm
     from coupling.solver import MultiscaleSolver
     spec = CavitySpecimen(nr=6, nt=4, grading=grading)
     solver = MultiscaleSolver(spec.mesh(MPI.COMM_WORLD), spec.boundaries(), lambda gps: ElasticFarm(gps),

@@ -30,14 +30,15 @@ def test_setup_lists_every_package():
 
 
 def test_coupling_never_imports_yade_and_yade_rve_never_dolfinx():
-    mods = sorted("coupling." + f.stem for f in (ROOT / "coupling").glob("*.py") if f.stem != "__init__")
+    mods = sorted(".".join(f.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+                  for f in (ROOT / "coupling").rglob("*.py"))
     code = (f"import sys, {', '.join(mods)}\n"
             "print('YADE' if any(m == 'yade' or m.startswith('yade.') for m in sys.modules) else 'CLEAN')")
     assert run_py("-c", code).strip().endswith("CLEAN")
     code = ("import sys, yade_rve.rve, yade_rve.packing, yade_rve.reference, yade_rve.worker\n"
             "print('DOLFINX' if any(m.startswith(('dolfinx', 'ufl', 'basix')) for m in sys.modules) else 'CLEAN')")
     assert run_py("-c", code).strip().endswith("CLEAN")
-    for f in (ROOT / "coupling").glob("*.py"):
+    for f in (ROOT / "coupling").rglob("*.py"):
         assert not re.search(r"^\s*(import|from)\s+yade\b", f.read_text(), re.M), f
     for f in (ROOT / "yade_rve").glob("*.py"):
         assert not re.search(r"^\s*(import|from)\s+(dolfinx|ufl|basix)\b", f.read_text(), re.M), f

@@ -43,8 +43,8 @@ def main(work):
     strip = lambda p: [l for l in bz2.open(p).read().splitlines() if b"<speed>" not in l]  # noqa: E731
     r["same_seed_same_file"] = strip(a) == strip(b)
     # the fast copy written by prepare gives the very bytes of the .xml.bz2; a stale one is not used
-    from yade_rve import files, scenes as rve_module
-    fast_a, fast_b = files.fast_copy_path(a), files.fast_copy_path(b)
+    from yade_rve import file_io, scene_strings as rve_module
+    fast_a, fast_b = file_io.fast_copy_path(a), file_io.fast_copy_path(b)
     from_copy = rve_module.scene_string(a)
     os.rename(fast_a, fast_a + ".off")
     from_xml = rve_module.scene_string(a)

@@ -89,7 +89,7 @@ def parser():
 def check_rve_file(path, name="--rve", binary_ok=False):
     """Exit 2 unless ``path`` is a complete YADE .xml.bz2 scene (checked before YADE starts); with
     ``binary_ok`` a YADE binary state (.bin, the run's fast copies) is accepted if it exists."""
-    from .files import rve_file_problem
+    from .file_io import rve_file_problem
     problem = None if binary_ok and str(path).endswith(".bin") and os.path.isfile(path) else rve_file_problem(path)
     if problem:
         print(f"error: {name} {path}: {problem}", file=sys.stderr)
@@ -180,7 +180,7 @@ def main(argv=None):
     if args.cmd == "summary":
         from . import homogenise
         from .deformation import settle_cell_rate
-        from .files import atomic_write_text
+        from .file_io import atomic_write_text
         from .yade_env import O
         O.load(str(args.rve))
         settle_cell_rate()  # as an RVE loading it would

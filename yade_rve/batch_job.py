@@ -25,7 +25,7 @@ from yade.params import table  # noqa: E402
 
 from yade_rve.rve import RVE  # noqa: E402
 from yade_rve import homogenise  # noqa: E402
-from yade_rve.files import atomic_path  # noqa: E402
+from yade_rve.file_io import atomic_path  # noqa: E402
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
 
 rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax, tail=table.tail)

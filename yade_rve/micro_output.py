@@ -19,8 +19,8 @@ import numpy as np
 
 from .yade_env import O
 from . import homogenise
-from . import files
-from .files import atomic_write_text
+from . import file_io
+from .file_io import atomic_write_text
 
 BINS = 18
 
@@ -38,7 +38,7 @@ def write_micro(state_path, out_dir, name):
     """Load ``state_path`` (any YADE format) and write the VTK files and rose diagram of it into ``out_dir``,
     and the state itself as ``<name>.xml.bz2`` (the state format, for opening in YADE)."""
     from yade import export
-    from .files import atomic_path
+    from .file_io import atomic_path
     os.makedirs(out_dir, exist_ok=True)
     O.load(str(state_path))
     in_place = os.path.dirname(os.path.abspath(state_path)) == os.path.abspath(out_dir)
@@ -72,4 +72,4 @@ def plot_rose(edges, counts, path, title):
         ax.bar(edges[:-1] + shift, frac, width=width, align="edge", color="tab:blue", edgecolor="k", lw=0.4)
     ax.set_title(title, fontsize=9)
     ax.set_yticklabels([])
-    files.save_figure(fig, path, dpi=100)
+    file_io.save_figure(fig, path, dpi=100)

@@ -24,7 +24,7 @@ from yade.wrapper import (CohFrictMat, Ig2_Sphere_Sphere_ScGeom6D, Ip2_CohFrictM
                           Law2_ScGeom6D_CohFrictPhys_CohesionMoment)
 from . import homogenise, materials
 from yade import pack  # after yade_env (YADE's path)
-from .files import atomic_path
+from .file_io import atomic_path
 
 THICKNESS = 0.1  # m, out-of-plane size of the cell and of every disc
 
@@ -205,7 +205,7 @@ def prepare(out, particles=400, pressure=1.0e5, seed=1, loose=False, dim=2, mate
     (.scene) and its summary (.json, with the complete parameter set)."""
     if not str(out).endswith(".xml.bz2"):
         raise ValueError(f"--out {out}: the RVE file must end with .xml.bz2")
-    from .scenes import write_fast_copy
+    from .scene_strings import write_fast_copy
     summary = build_packing(particles, pressure, seed, loose, dim=dim, material=material)
     with atomic_path(out) as tmp:
         O.save(tmp)

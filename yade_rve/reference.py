@@ -19,7 +19,7 @@ import numpy as np
 
 from .yade_env import O, Matrix3, utils
 from . import homogenise
-from . import files
+from . import file_io
 from .deformation import _add_spin, spin_of
 from .exchange import VOIGT_PAIRS
 
@@ -278,4 +278,4 @@ def run_cyclic_simple_shear(rve_path, pressure, amplitude, cycles, strain_per_st
 
 def write_csv(rows, path):
     """Write the reference rows to ``path`` atomically (the COLUMNS first)."""
-    files.write_csv(path, rows, first=COLUMNS_3D if "szz" in rows[0] else COLUMNS)
+    file_io.write_csv(path, rows, first=COLUMNS_3D if "szz" in rows[0] else COLUMNS)

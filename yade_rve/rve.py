@@ -17,8 +17,8 @@ from . import homogenise
 from .deformation import (_add_spin, _deform, _stepping, begin_stage, check_increment, finish_stage, relax,
                           settle_cell_rate, tail_hold)
 from .exchange import STEP_INFO_KEYS, TAIL, dem_steps_for
-from .files import atomic_path
-from .scenes import is_scene_string
+from .file_io import atomic_path
+from .scene_strings import is_scene_string
 
 TANGENTS = ("eq5", "perturbation")
 

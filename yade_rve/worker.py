@@ -209,7 +209,7 @@ def serve(trials="fork"):
     inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
     t0 = time.perf_counter()
     from .rve import RVE
-    from .scenes import is_scene_string, scene_string
+    from .scene_strings import is_scene_string, scene_string
     from .yade_env import TEMP_FOLDER, remove_temp_folder
     print(f"worker {os.getpid()}: trials by {trials}; YADE imported in {time.perf_counter() - t0:.2f} s; "
           f"its temporary folder {TEMP_FOLDER}", file=sys.stderr, flush=True)

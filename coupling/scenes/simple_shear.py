@@ -36,11 +36,11 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from yade_rve.files import read_csv, save_figure
+from yade_rve.file_io import read_csv, save_figure
 
-from .rve_files import rve_of, yade_rve
-from .conditions import Dirichlet, Platen, Pressure
-from .specimen import RectangleSpecimen, rectangle_edges
+from coupling.rve_files import rve_of, yade_rve
+from coupling.conditions import Dirichlet, Platen, Pressure
+from coupling.specimen import RectangleSpecimen, rectangle_edges
 
 
 @dataclass
@@ -167,7 +167,7 @@ class SimpleShearSpecimen(RectangleSpecimen):
 
     def highlights(self, rows):
         """Cycles run, the mean stress p's lowest and last value, and liquefaction."""
-        from .specimen import extremes
+        from coupling.specimen import extremes
         last = rows[-1]
         return [f"{last['cycle']:.1f} cycles, " + extremes(rows, lambda r: r["p"] / 1e3, lambda r: r["step"],
                                                            "p (kPa)", "step", "%.1f", "%d", largest=False),

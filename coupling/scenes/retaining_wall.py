@@ -12,7 +12,7 @@ one lies at the wall's foot.
 
 Response: the wall's displacement (m, positive away from the soil), its ratio to the wall height, the mean
 earth pressure on the wall (Pa, compression positive: the backfill's horizontal traction on the wall over its
-current length, :meth:`coupling.configuration.Measures.boundary_traction`) and the coefficient K = earth
+current length, :meth:`coupling.current_configuration.Measures.boundary_traction`) and the coefficient K = earth
 pressure / surcharge.  (The smooth wall carries no shear: its vertical dofs are free.)  Rankine (weightless backfill with a uniform surcharge):
 K_a = (1 - sin phi) / (1 + sin phi), K_p = 1 / K_a (:func:`rankine`).
 """
@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .conditions import Dirichlet, Pressure
-from .specimen import Specimen, rectangle_mesh
+from coupling.conditions import Dirichlet, Pressure
+from coupling.specimen import Specimen, rectangle_mesh
 
 MODES = ("active", "passive")
 
@@ -104,7 +104,7 @@ class RetainingWallSpecimen(Specimen):
 
     def highlights(self, rows):
         """K's extreme (lowest active, highest passive) and last value against the wall's displacement ratio."""
-        from .specimen import extremes
+        from coupling.specimen import extremes
         return [extremes(rows, lambda r: r["earth_pressure_coefficient"], lambda r: 100 * r["displacement_ratio"],
                          f"K ({self.mode})", "wall displacement / height", "%.3f", "%.2f %%",
                          largest=self.mode == "passive")]
@@ -120,7 +120,7 @@ def wall_report(out, runs, spec, phi_peak, phi_last):
     earth_pressure.json and response.png in ``out``)."""
     import json
     import os
-    from yade_rve.files import atomic_write_text, save_figure
+    from yade_rve.file_io import atomic_write_text, save_figure
     result = dict(phi_peak_deg=math.degrees(phi_peak), phi_last_deg=math.degrees(phi_last),
                   rankine_peak=dict(zip(("Ka", "Kp"), rankine(phi_peak))),
                   rankine_last=dict(zip(("Ka", "Kp"), rankine(phi_last))),

@@ -8,7 +8,7 @@ lower degree than the scene's elements) raises :class:`MeshError` with a message
 import numpy as np
 from mpi4py import MPI
 
-from .conditions import TaggedFacets
+from coupling.conditions import TaggedFacets
 
 SUPPORTED = {("triangle", 1), ("triangle", 2), ("quadrilateral", 1), ("quadrilateral", 2), ("hexahedron", 1)}
 

@@ -1,4 +1,4 @@
-"""Run by ``pvpython`` (see :mod:`coupling.render`): headless renders of a run's last step.
+"""Run by ``pvpython`` (see :mod:`coupling.io.render`): headless renders of a run's last step.
 
 Usage: pvpython paraview_scenes.py OUT_DIR RENDER_DIR [MICRO_NAME ...]
 * ``fields_<field>.png``: the deformed specimen (Warp By Vector with the displacement) coloured by the cell

@@ -3,7 +3,7 @@ the fast-loading ``.scene`` copy of a prepared RVE (tied to its file's SHA-256 a
 import os
 
 from .yade_env import O
-from .files import atomic_path, fast_copy_path
+from .file_io import atomic_path, fast_copy_path
 
 
 def is_scene_string(state):

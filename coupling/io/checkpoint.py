@@ -15,7 +15,7 @@ import shutil
 
 import numpy as np
 
-from yade_rve.files import atomic_write_text
+from yade_rve.file_io import atomic_write_text
 
 PREFIX = "step_"
 WRITE_SECONDS = 0.35  # measured cost of one 400-disc .xml.bz2 state, for the first checkpoint's estimate

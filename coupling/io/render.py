@@ -1,8 +1,8 @@
-"""Headless ParaView renders of a run's last step: ``scripts/py -m coupling.render OUT``.
+"""Headless ParaView renders of a run's last step: ``scripts/py -m coupling.io.render OUT``.
 
 Writes ``OUT/render/fields_<field>.png`` (the deformed specimen coloured by accumulated deviatoric strain,
 void ratio and particle rotation: the paper's Fig. 5) and ``OUT/render/force_chains_<name>.png`` for the
-micro output's RVEs at the last step (Fig. 6), by running :mod:`coupling.paraview_scenes` in ``pvpython``.
+micro output's RVEs at the last step (Fig. 6), by running :mod:`coupling.io.paraview_scenes` in ``pvpython``.
 With no display, it starts its own virtual X server (``Xvfb -displayfd``: the server takes a free display
 number itself, so concurrent runs cannot race for one) for each attempt, since ParaView cannot render off screen
 without one here. pvpython's output of the last attempt is kept in ``OUT/render/pvpython.log``.
@@ -17,7 +17,7 @@ import subprocess
 import sys
 import time
 
-from yade_rve.files import atomic_write_text
+from yade_rve.file_io import atomic_write_text
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -17,9 +17,9 @@ import numpy as np
 from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS, TRIALS
 
-from .farms import MAX_FAILURES, FarmError, finite, gp_key
-from .progress import current
-from .processes import Worker
+from coupling.farms import MAX_FAILURES, FarmError, finite, gp_key
+from coupling.progress import current
+from coupling.farms.workers import Worker
 
 FILE_SECONDS = 2.0  # allowance per RVE state file read or written (400 discs: ~0.25 s to read, ~0.35 s to write)
 
@@ -308,7 +308,7 @@ class PersistentFarm:
         return paths
 
     def trial_copies(self):
-        """Copies of its RVEs' memory a worker makes while an evaluation runs (coupling.memory): a fork trial
+        """Copies of its RVEs' memory a worker makes while an evaluation runs (coupling.farms.trial_memory): a fork trial
         1, and with continued evaluations the fork holding the step's branch point 1 more; restore trials
         none (each RVE's scene-string copy is already held)."""
         return 0 if self.pool.trials != "fork" else (1 if self.tail is None else 2)

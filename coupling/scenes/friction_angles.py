@@ -19,8 +19,8 @@ def friction_angle(ref):
 def rve_friction_angles(args, axial_strain=0.08):
     """Rank 0: run the pure-DEM biaxial test of the demo's RVE at its --pressure to ``axial_strain``, copy it to
     ``reference.csv`` in --out; return (peak, last) friction angles (rad)."""
-    from yade_rve.files import read_csv
-    from .rve_files import rve_of, yade_rve
+    from yade_rve.file_io import read_csv
+    from coupling.rve_files import rve_of, yade_rve
     out = os.path.abspath(args.out)
     ref_dir = os.path.join(out, "work", "reference")
     yade_rve("reference", "--rve", rve_of(args, dim=2), "--test", "biaxial", "--pressure", args.pressure,

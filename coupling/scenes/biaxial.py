@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 from mpi4py import MPI
 
-from yade_rve.files import read_csv, save_figure
+from yade_rve.file_io import read_csv, save_figure
 
-from .conditions import Dirichlet, Pressure
-from .rve_files import rve_of, yade_rve
-from .specimen import RectangleSpecimen, rectangle_edges
+from coupling.conditions import Dirichlet, Pressure
+from coupling.rve_files import rve_of, yade_rve
+from coupling.specimen import RectangleSpecimen, rectangle_edges
 
 
 @dataclass
@@ -55,7 +55,7 @@ class BiaxialSpecimen(RectangleSpecimen):
 
 def run_biaxial_with_reference(args, title):
     """The demos' shared steps: run the biaxial specimen of ``args``, then compare with pure DEM."""
-    from .run import run
+    from coupling.run import run
     spec = BiaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], pressure=args.pressure,
                            strain_per_step=args.strain_per_step)
     return run(spec, args, title, alongside=None if args.no_reference else lambda: against_reference(args, title=title))

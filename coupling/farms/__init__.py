@@ -13,10 +13,10 @@ engineering shear of :mod:`coupling.voigt`, size 3 in 2D):
   ``folder/rve_<cell>_<point><suffix>`` (".bin": YADE's fast binary, where the farm can write it);
 * ``close()``.
 
-Backends (:func:`make_farm`): ``persistent`` (long-lived YADE workers, :mod:`coupling.persistent_farm`;
+Backends (:func:`make_farm`): ``persistent`` (long-lived YADE workers, :mod:`coupling.farms.persistent`;
 the default), ``batch`` (one ``yade-batch`` job per Gauss point per evaluation, states as .xml.bz2 files,
-:mod:`coupling.batch_farm`), and ``elastic`` (an objective elastic test double for the FEM side,
-:mod:`coupling.elastic_farm`).  No YADE object is touched here: the RVEs live in other processes.
+:mod:`coupling.farms.batch`), and ``elastic`` (an objective elastic test double for the FEM side,
+:mod:`coupling.farms.elastic`).  No YADE object is touched here: the RVEs live in other processes.
 """
 import os
 import sys
@@ -25,7 +25,7 @@ import numpy as np
 
 from yade_rve import exchange
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
 BACKENDS = ("persistent", "batch", "elastic")
 MAX_FAILURES = 3  # the same Gauss point failing this often stops the run
 
@@ -81,15 +81,15 @@ def make_farm(backend, gps, rve_states, workers, strain_per_step, relax_tol, wor
     if tangent != "eq5" and backend != "persistent":
         raise ValueError(f"tangent {tangent!r} needs the persistent backend, not {backend!r}")
     if backend == "persistent":
-        from .persistent_farm import PersistentFarm
+        from coupling.farms.persistent import PersistentFarm
         return PersistentFarm(gps, rve_states, workers, strain_per_step, relax_tol,
                               log_dir=os.path.join(work_dir, "logs"), tangent=tangent, trials=trials,
                               tail=tail)
     if backend == "batch":
-        from .batch_farm import BatchFarm
+        from coupling.farms.batch import BatchFarm
         return BatchFarm(gps, rve_states, workers, strain_per_step, relax_tol, work_dir=work_dir,
                          tail=tail or exchange.TAIL)
     if backend == "elastic":
-        from .elastic_farm import ElasticFarm
+        from coupling.farms.elastic import ElasticFarm
         return ElasticFarm(gps, stress0=np.zeros(3 if dim == 2 else 6))
     raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")

@@ -9,7 +9,7 @@ import subprocess
 
 from yade_rve import exchange
 
-from .farms import ROOT, worker_command, worker_env
+from coupling.farms import ROOT, worker_command, worker_env
 
 
 def _children_files():
@@ -97,7 +97,7 @@ class Worker:
 
     def private_mb(self):
         """Private memory (MB) of the worker's largest process (the one holding the RVEs), 0 if unknown."""
-        from .memory import private_mb
+        from coupling.farms.trial_memory import private_mb
         return self._largest(private_mb)
 
     def last_gp(self):

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from dolfinx import mesh as dmesh
 
-from . import voigt
-from .conditions import Dirichlet, Pressure
-from .specimen import Specimen, grid_nodes, lagrange2_grid
+from coupling import voigt
+from coupling.conditions import Dirichlet, Pressure
+from coupling.specimen import Specimen, grid_nodes, lagrange2_grid
 
 
 def box_mesh(comm, width, depth, height, nx, ny, nz, degree=1):
@@ -104,8 +104,8 @@ class TriaxialSpecimen(Specimen):
 def run_triaxial_with_reference(args, title, rough):
     """The 3D demos' shared steps: run the triaxial specimen of ``args``, then (smooth platens, unless
     ``--no-reference``) compare with the pure-DEM triaxial test of the same RVE."""
-    from .biaxial import against_reference
-    from .run import run
+    from coupling.scenes.biaxial import against_reference
+    from coupling.run import run
     element = {"H8": ("CG", 1), "H20": ("S", 2)}[getattr(args, "element", "H8")]
     spec = TriaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], nz=args.mesh[2], pressure=args.pressure,
                             strain_per_step=args.strain_per_step, rough=rough, element=element)

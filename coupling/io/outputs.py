@@ -13,10 +13,10 @@ import sys
 import numpy as np
 from mpi4py import MPI
 
-from yade_rve.files import atomic_write_text, write_csv
+from yade_rve.file_io import atomic_write_text, write_csv
 
-from . import voigt
-from .xdmf import FieldSeries
+from coupling import voigt
+from coupling.io.xdmf import FieldSeries
 
 
 def emptied(folder):
@@ -44,7 +44,7 @@ def versions():
 
 class FieldWriter:
     """fields.xdmf: on the initial mesh, one dataset per time step with the total displacement (nodal: warp by
-    it in ParaView) and every cell field (:mod:`coupling.xdmf`)."""
+    it in ParaView) and every cell field (:mod:`coupling.io.xdmf`)."""
 
     def __init__(self, solver, path):
         from dolfinx import fem
@@ -89,7 +89,7 @@ def micro_output(solver, specimen, out, acc_dev, last_step, states_of):
     Fig. 6: least and most sheared, most dilated) at the first and last step, into ``out/micro/`` (made by
     the YADE side).  The first step's states come from the fast binary copies saved then (``states_of(out,
     1)``), the last step's are written now for the chosen points only.  Collective."""
-    from .rve_files import yade_rve
+    from coupling.rve_files import yade_rve
     from yade_rve.exchange import state_file_name
     comm = solver.comm
     rows = comm.gather(np.column_stack([solver.q.gps, acc_dev, solver.micro["void_ratio"],

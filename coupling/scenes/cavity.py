@@ -39,10 +39,10 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from yade_rve.files import read_csv, save_figure
+from yade_rve.file_io import read_csv, save_figure
 
-from .conditions import Dirichlet, Pressure
-from .specimen import Specimen, lagrange2_grid
+from coupling.conditions import Dirichlet, Pressure
+from coupling.specimen import Specimen, lagrange2_grid
 
 
 def ring_radii(r_in, r_out, nr, grading=None):
@@ -131,7 +131,7 @@ class CavitySpecimen(Specimen):
 
     def highlights(self, rows):
         """The differential cavity pressure's peak and last value against the inflation."""
-        from .specimen import extremes
+        from coupling.specimen import extremes
         return [extremes(rows, lambda r: r["differential_pressure"] / 1e3, lambda r: 1000 * r["inflation"],
                          "cavity pressure - p0 (kPa)", "inflation (mm)", "%.1f", "%.2f")]
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .conditions import Dirichlet, Pressure
-from .specimen import Specimen
+from coupling.conditions import Dirichlet, Pressure
+from coupling.specimen import Specimen
 
 FACES = ("bottom", "right", "surface", "footing", "left")
 
@@ -65,9 +65,9 @@ class FootingSpecimen(Specimen):
     _cache: dict = field(default_factory=dict, repr=False)
 
     def mesh(self, comm):
-        """The mesh (built or read once; MeshError from :mod:`coupling.mesh_files` if it cannot be used)."""
+        """The mesh (built or read once; MeshError from :mod:`coupling.io.mesh_files` if it cannot be used)."""
         if "mesh" not in self._cache:
-            from . import mesh_files
+            from coupling.io import mesh_files
             if self.mesh_file:
                 msh, faces = mesh_files.read_msh(self.mesh_file, comm, 2, FACES, self.geometry_degree)
             else:
@@ -117,7 +117,7 @@ class FootingSpecimen(Specimen):
 
     def highlights(self, rows):
         """The bearing pressure's peak and last value against the settlement."""
-        from .specimen import extremes
+        from coupling.specimen import extremes
         return [extremes(rows, lambda r: r["bearing_pressure"] / 1e3, lambda r: 1000 * r["settlement"],
                          "bearing pressure (kPa)", "settlement (mm)", "%.1f", "%.2f")]
 
@@ -139,8 +139,8 @@ def footing_report(args, spec):
     import json
     import os
     from mpi4py import MPI
-    from yade_rve.files import atomic_write_text, read_csv, save_figure
-    from .strength import rve_friction_angles
+    from yade_rve.file_io import atomic_write_text, read_csv, save_figure
+    from coupling.scenes.friction_angles import rve_friction_angles
     if MPI.COMM_WORLD.rank != 0:
         return None
     out = os.path.abspath(args.out)

@@ -67,11 +67,11 @@ def run_column(column, cells, dt, times, comm=None, log=None):
     (s) up to the largest of ``times``; return {t: (depths (m), p (Pa) at the axis' pressure nodes, settlement
     (m))} at the steps nearest each of ``times``, and the steps' (t, settlement) history."""
     from mpi4py import MPI
-    from .conditions import Dirichlet, Pressure
-    from .elastic_farm import ElasticFarm
-    from .newton import NewtonOptions
-    from .porous import PoreFluid, PoroSolver
-    from .specimen import rectangle_edges, rectangle_mesh
+    from coupling.conditions import Dirichlet, Pressure
+    from coupling.farms.elastic import ElasticFarm
+    from coupling.newton import NewtonOptions
+    from coupling.porous import PoreFluid, PoroSolver
+    from coupling.specimen import rectangle_edges, rectangle_mesh
     comm = comm or MPI.COMM_WORLD
     msh = rectangle_mesh(comm, column.width, column.height, 1, cells, degree=2)
     fluid = PoreFluid(pore_pressure=0.0, bulk_modulus=column.bulk_modulus, permeability=column.kappa,

@@ -36,7 +36,7 @@ def atomic_write_text(path, text):
 def fast_copy_path(path):
     """Where the fast-loading copy of the .xml.bz2 scene ``path`` lives (``.scene`` beside it), or None.
 
-    (Written by ``yade_rve prepare``; see ``yade_rve.scenes.scene_string``.)"""
+    (Written by ``yade_rve prepare``; see ``yade_rve.scene_strings.scene_string``.)"""
     path = os.fspath(path)
     return path[: -len(".xml.bz2")] + ".scene" if path.endswith(".xml.bz2") else None
 

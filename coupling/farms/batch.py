@@ -9,8 +9,8 @@ import numpy as np
 from yade_rve import exchange
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
 
-from .farms import MAX_FAILURES, FarmError, batch_job_script, finite, gp_key, worker_env
-from .progress import current
+from coupling.farms import MAX_FAILURES, FarmError, batch_job_script, finite, gp_key, worker_env
+from coupling.progress import current
 
 
 def padded3(d):

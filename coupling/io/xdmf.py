@@ -15,9 +15,9 @@ import os
 
 import numpy as np
 
-from yade_rve.files import atomic_write_text
+from yade_rve.file_io import atomic_write_text
 
-from .specimen import H27_NODES
+from coupling.specimen import H27_NODES
 
 # dolfinx's node order -> VTK/XDMF order, and the XDMF topology name, by (cell name, nodes per cell)
 CELLS = {("quadrilateral", 4): ("Quadrilateral", [0, 1, 3, 2]),

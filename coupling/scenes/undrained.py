@@ -1,6 +1,6 @@
 """The saturated biaxial test (the original authors' undrain.py): the biaxial specimen with a pore fluid.
 
-The biaxial specimen of :mod:`coupling.biaxial` (smooth platens, the sides under the total confining pressure)
+The biaxial specimen of :mod:`coupling.scenes.biaxial` (smooth platens, the sides under the total confining pressure)
 on the u-p solver (:mod:`coupling.porous`): eight-node serendipity quadrilaterals for the displacement, Q1
 pore pressure.  Impermeable all round unless ``drained`` boundaries are named: undrained by its boundaries, or
 undrained / drained through the permeability and the loading rate.  The RVEs are prepared at the effective
@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from mpi4py import MPI
 
-from yade_rve.files import read_csv, save_figure
+from yade_rve.file_io import read_csv, save_figure
 
-from .biaxial import BiaxialSpecimen
-from .porous import PoreFluid, PoroSolver
+from coupling.scenes.biaxial import BiaxialSpecimen
+from coupling.porous import PoreFluid, PoroSolver
 
 
 @dataclass
@@ -40,7 +40,7 @@ class SaturatedBiaxialSpecimen(BiaxialSpecimen):
 
     def highlights(self, rows):
         """The deviator q's and the excess pore pressure's peaks against the axial strain."""
-        from .specimen import extremes
+        from coupling.specimen import extremes
         at = lambda r: 100 * r["axial_strain"]  # noqa: E731
         return [extremes(rows, lambda r: r["q"] / 1e3, at, "q (kPa)", "axial strain", "%.1f", "%.2f %%"),
                 extremes(rows, lambda r: r["excess_pore_pressure"] / 1e3, at, "excess pore pressure (kPa)",
@@ -72,8 +72,8 @@ def against_undrained_reference(args, spec, title):
     deviations printed; returns them."""
     if MPI.COMM_WORLD.rank != 0:
         return None
-    from .biaxial import deviations
-    from .rve_files import rve_of, yade_rve
+    from coupling.scenes.biaxial import deviations
+    from coupling.rve_files import rve_of, yade_rve
     out = os.path.abspath(args.out)
     ms = read_csv(os.path.join(out, "response.csv"))
     strain = abs(ms["axial_strain"][-1])

@@ -5,7 +5,7 @@ import numpy as np
 
 from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
 
-from . import voigt
+from coupling import voigt
 
 
 def polar_log(dH):
