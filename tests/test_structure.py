@@ -73,3 +73,26 @@ def test_a_demo_run_by_a_python_without_debians_packages_runs_again_under_debian
     p = subprocess.run(cmd, capture_output=True, text=True, env=dict(env, FEMXDEM_RERUN="1"), cwd=ROOT)
     assert p.returncode != 0 and "usage" not in p.stdout
     assert "dolfinx is not importable" in p.stderr and "scripts/setup.sh" in p.stderr
+
+
+def test_the_package_installs_into_a_venv_with_the_system_packages(tmp_path):
+    """``pip install -e .`` into a venv with the system site packages (Debian's dolfinx and YADE): the package and
+    its subpackages import from anywhere, without PYTHONPATH or sys.path edits."""
+    import shutil
+    src = tmp_path / "src"
+    for name in ("coupling", "yade_rve"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    venv = tmp_path / "venv"
+    subprocess.run([PY, "-m", "venv", "--system-site-packages", str(venv)], check=True)
+    env = {k: v for k, v in ENV.items() if k != "PYTHONPATH"}
+    p = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-build-isolation", "--no-index", "-e",
+                        str(src)], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stdout + p.stderr
+    code = ("import coupling.api, coupling.scenes.biaxial, coupling.farms.persistent, coupling.io.checkpoint, "
+            "yade_rve.rve; print(coupling.api.__file__)")
+    p = subprocess.run([str(venv / "bin" / "python"), "-c", code], capture_output=True, text=True, env=env,
+                       cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert p.stdout.strip().splitlines()[-1] == str(src / "coupling" / "api.py"), p.stdout
