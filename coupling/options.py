@@ -18,16 +18,11 @@ TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation"
               "max_cuts")
 RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
 
-# Load steps and DEM rates beyond these are refused as likely typos (issue 41: ``--strain-per-step 0.9`` ran
-# 187,000 DEM steps per evaluation), unless ALLOW_LARGE_STEPS is given.  The method is measured with load steps of
-# 0.1 to 1 % (benchmarks/README.md, "Where methods fail": 1 % steps into softening already took 25 RVE
-# evaluations per step); the largest step of any demo's defaults is the quick cavity's 3.3 % hoop strain at the
-# cavity wall.  A 5 % step is the quick biaxial test's whole loading at once, in one straight DEM strain path.
+# Load steps and DEM rates beyond these are refused as likely typos, unless ALLOW_LARGE_STEPS is given: the method is
+# measured with load steps well below the limit and DEM rates inside the range (why these bounds:
+# benchmarks/README.md, "Where methods fail" and "What each knob costs and buys"); every demo's defaults pass.
 STEP_LIMIT = 0.05  # nominal strain per load step: --strain-per-step, or a displacement per step over its length
-# strain per DEM step (benchmarks/README.md, the speed-accuracy study): 1e-4 is the fastest rate measured, and
-# already too fast (3.0 % q/p off the pure-DEM reference, against 1.2 % at 3e-5); 3e-6, the finest measured,
-# is no closer than 1e-5 (0.74 against 0.64 %), so below a third of it only the DEM steps grow
-DEM_RATE_RANGE = (1e-6, 1e-4)
+DEM_RATE_RANGE = (1e-6, 1e-4)  # strain per DEM step
 ALLOW_LARGE_STEPS = "--allow-large-steps"
 STEP_LIMIT_WHY = ("the method is measured with steps of 0.1 to 1 % (1 % steps into softening took 25 RVE "
                   "evaluations per step: benchmarks/README.md), so this is most likely a typo")

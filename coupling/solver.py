@@ -170,10 +170,7 @@ class MultiscaleSolver(Measures):
         (negative after a reversal): in a steady loading path it is close to this one.  With
         ``options.extrapolation`` a > 0 and the two steps before driven alike (prescribed increments parallel
         to this step's, in its sense), a x the change between their scaled increments is added:
-        w1 = (1 + a) s1, w2 = -a s2.  (0, 0): no predictor.
-
-        (Measured: the whole change (a = 1) costs more evaluations, not fewer: the converged increments
-        carry the RVEs' noise, which the extrapolation doubles; benchmarks/README.md.)"""
+        w1 = (1 + a) s1, w2 = -a s2.  (0, 0): no predictor.  (Why a = 0 by default: benchmarks/README.md.)"""
         if self.du_prev is None:
             return 0.0, 0.0
         drive, prev = self._drives(fraction)

@@ -15,11 +15,10 @@ import argparse  # noqa: E402
 from coupling import options  # noqa: E402
 from coupling.scenes.biaxial import run_biaxial_with_reference  # noqa: E402
 
-QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)  # on the Pareto front (README)
-QUICK_DEM_RATE = 3e-5  # strain per DEM step: as accurate as 1e-5 on the single element, a third of the DEM work
-# checkpoints by wall time (coupling.io.checkpoint.Policy): one of 512 RVEs writes 512 .xml.bz2 files (~100 s).
-# DEM rate 3e-5 strain per DEM step (the original authors used 1e-5): as accurate on the single element
-# (README, speed and accuracy) and a third of the DEM work, which brings the paper scale within an hour.
+# the quick default and the DEM rate (strain per DEM step; the original authors used 1e-5): chosen on the speed
+# against accuracy chart, benchmarks/README.md; checkpoints by wall time (coupling.io.checkpoint.Policy)
+QUICK = dict(mesh=[2, 4], particles=100, steps=40, strain=1.25e-3, rtol=1e-2)
+QUICK_DEM_RATE = 3e-5
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists
 PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain_per_step=1e-3, dem_strain_rate=3e-5)
 

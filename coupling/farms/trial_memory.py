@@ -1,21 +1,17 @@
 """Will the RVEs' trials fit in memory?  Checked once the workers hold their RVEs, before the first load step.
 
 A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
-and its DEM steps copy the pages they write: 0.29, 0.66 and 0.78 of the holder's private memory per fork
-for 16, 128 and 512 RVEs of 400 discs (``benchmarks/trial_memory.py``; about 1.0 MB per RVE), 0.18, 0.41 and
-0.53 for 16, 64 and 128 RVEs of 1000 spheres (3.1 MB per RVE).  The share grows with the RVEs towards that
-of an RVE's own memory (the copies' growth over the holder's): 0.83 in 2D, 0.74 in 3D.  With
-continued evaluations two such forks live while an evaluation runs (the step's branch point and the
-trial), and every evaluation writes all its RVEs: the three processes took 2.6 to 3.1 times the holder's
-private memory.  A run whose copies do not fit would be killed at its first evaluation: it
-stops here instead, with the advice to use ``--trials restore`` (no copies: each RVE keeps a scene-string
-copy of its converged state, which the holder's memory already includes, at about 11 ms per RVE and
-evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes (e.g. to run anyway).
+and its DEM steps copy the pages they write, a share of the holder's private memory that grows with the RVEs
+towards ``COPY_SHARE`` (measured in ``benchmarks/trial_memory.py``; figures in benchmarks/README.md).  With
+continued evaluations two such forks live while an evaluation runs (the step's branch point and the trial).  A
+run whose copies do not fit would be killed at its first evaluation: it stops here instead, with the advice to
+use ``--trials restore`` (no copies: each RVE keeps a scene-string copy of its converged state, which the
+holder's memory already includes, at a restore's cost per RVE and evaluation).  ``FEMXDEM_MEMORY_AVAILABLE_MB`` sets the memory the check assumes (e.g. to run anyway).
 """
 import os
 import sys
 
-COPY_SHARE = 0.85  # of the holder's private memory, copied by one fork trial (an RVE's share: 0.83 measured)
+COPY_SHARE = 0.85  # of the holder's private memory, copied by one fork trial (above an RVE's own share)
 
 
 def available_mb():
