@@ -141,13 +141,17 @@ class Measures:
         """The residual's work (N/m) on a unit displacement of boundary ``where``'s dofs in ``component``: on a
         Dirichlet boundary its reaction, including the share of any load on nodes it shares with a loaded
         boundary (which the internal force alone, :meth:`boundary_force`, would count as reaction)."""
-        pushes = self.__dict__.setdefault("_pushes", {})  # {(where, component): unit field on its dofs}
+        return self.virtual_work(self._push(where, component))
+
+    def _push(self, where, component):
+        """The unit field on boundary ``where``'s dofs in ``component`` (made once)."""
+        pushes = self.__dict__.setdefault("_pushes", {})
         if (where, component) not in pushes:
             from dolfinx import fem
             push = fem.Function(self.V)
             push.x.array[self.boundaries.dofs(where, self.V.sub(component))] = 1.0
             pushes[(where, component)] = push
-        return self.virtual_work(pushes[(where, component)])
+        return pushes[(where, component)]
 
     def boundary_traction(self, where, component):
         """The resultant (N/m) in ``component`` of the force that the cells along boundary ``where`` (those with a
@@ -168,13 +172,9 @@ class Measures:
             cells = np.unique(np.concatenate([f2c.links(f) for f in facets])) if len(facets) else []
             along.x.array[cells] = 1.0
             along.x.scatter_forward()
-            push = fem.Function(self.V)
-            push.x.array[self.boundaries.dofs(where, self.V.sub(component))] = 1.0
             v = ufl.TestFunction(self.V)
-            restricted = ufl.replace(self.forms.residual_ufl, {v: along * v})
-            cached[(where, component)] = (fem.form(restricted), push)
-        form, push = cached[(where, component)]
-        return self.configuration.virtual_work(form, push)
+            cached[(where, component)] = fem.form(ufl.replace(self.forms.residual_ufl, {v: along * v}))
+        return self.configuration.virtual_work(cached[(where, component)], self._push(where, component))
 
     def boundary_mean(self, where, component):
         """Mean coordinate (m) of the nodes of boundary ``where`` in ``component`` (current configuration)."""

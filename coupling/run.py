@@ -111,11 +111,13 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
         atomic_write_text(os.path.join(out, "config.json"), json.dumps(config, indent=1, default=str))
     work = os.path.join(out, "work", f"rank{comm.rank}")
 
+    initial_rves = {}  # the Gauss points' RVE files, kept by farm_factory for the initial micro state
+
     def farm_factory(gps):
         if resume:
             states = checkpoint.state_files(resume[1], gps)
         else:
-            states = gauss_point_rves(gps, files, rves, zones, specimen) if len(files) > 1 or zones else rve
+            states = initial_rves["states"] = gauss_point_rves(gps, files, rves, zones, specimen)
         return make_farm(farm.backend, gps, states, workers, farm.dem_strain_rate, farm.relax, work,
                          tangent=farm.tangent, trials=farm.trials, dim=specimen.dim,
                          tail=farm.tail if continue_after(newton.continuation) is not None else None)
@@ -157,7 +159,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     else:
         first, history = 0, []
         acc_dev = solver.acc_dev
-        micro0 = initial_micro(gauss_point_rves(solver.q.gps, files, rves, zones, specimen), solver.q.gps)
+        micro0 = initial_micro(initial_rves["states"], solver.q.gps)
         solver.set_micro(micro0)
         mean0 = {k: solver.gauss_mean(micro0[k]) for k in MEAN_MICRO}
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
@@ -353,20 +355,23 @@ class Background:
 
 
 def gauss_point_rves(gps, files, rves, zones, specimen):
-    """{gp: RVE file} of the Gauss points ``gps``: the packings ``files`` (of ``rves``, spread by
-    :mod:`coupling.rve_field`), and in each of the problem's regions (``specimen.regions()``: {name: original
-    cell indices}) that region's packings ``zones[name]``."""
+    """The RVE files of the Gauss points ``gps``: the one file ``files[0]`` for all where there is one packing and
+    no region, else {gp: file}: the packings ``files`` (of ``rves``, spread by :mod:`coupling.rve_field`), and
+    in each of the problem's regions (``specimen.regions()``: {name: original cell indices}) that region's
+    packings ``zones[name]``."""
+    if len(files) == 1 and not zones:
+        return files[0]
     states = field_states(gps, files, rves.assignment_seed)
-    for name, cells in (specimen.regions() if zones else {}).items():
-        if name not in zones:
-            continue
-        inside = [gp for gp in states if gp[0] in set(int(c) for c in cells)]
-        seed = rves.regions[name].assignment_seed
-        states.update(field_states(inside, zones[name], seed) if inside else {})
-    missing = sorted(set(zones) - set(specimen.regions())) if zones else []
+    regions = specimen.regions() if zones else {}
+    missing = sorted(set(zones or ()) - set(regions))
     if missing:
         raise ValueError(f"RVEs.regions names {', '.join(missing)}: the problem has no such region "
-                         f"(it has {', '.join(sorted(specimen.regions())) or 'none'})")
+                         f"(it has {', '.join(sorted(regions)) or 'none'})")
+    for name in zones or ():
+        cells = {int(c) for c in regions[name]}
+        inside = [gp for gp in states if gp[0] in cells]
+        if inside:
+            states.update(field_states(inside, zones[name], rves.regions[name].assignment_seed))
     return states
 
 

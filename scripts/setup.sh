@@ -4,7 +4,7 @@
 # benchmarks/vs_original.py only; no demo or test needs it.)
 set -eu
 PACKAGES="python3-dolfinx yade python3-mpi4py python3-h5py python3-meshio python3-numpy
-python3-matplotlib python3-pytest python3-pytest-xdist python3-pyflakes python3-gmsh python3-tqdm paraview xvfb
+python3-matplotlib python3-pytest python3-pytest-xdist python3-pyflakes python3-gmsh python3-tqdm python3-venv python3-setuptools python3-wheel paraview xvfb
 python3-escript"
 missing=""
 for p in $PACKAGES; do
