@@ -25,13 +25,11 @@ Writes benchmarks/results/acceptance.csv and acceptance.png (rows of --only are 
 """
 import argparse
 import os
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
+from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows
 
 CASE = ["--mesh", 4, 8, "--particles", 400, "--steps", 40, "--strain-per-step", 1e-3]
 VARIANTS = {

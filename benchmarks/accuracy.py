@@ -11,11 +11,9 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
 
 
@@ -29,11 +27,11 @@ def main():
                        check=True, stdout=subprocess.DEVNULL)
         ms, ref = read_csv(os.path.join(out, "response.csv")), read_csv(os.path.join(out, "reference.csv"))
         # a second reference with a different servo gain: how reproducible is the pure-DEM curve itself?
-        code = ("import sys; sys.path.insert(0, %r)\nfrom yade_rve import reference\n"
+        code = ("from yade_rve import reference\n"
                 "rows = reference.run_biaxial(%r, 1e5, 0.05, servo_gain=20)\nreference.write_csv(rows, %r)\n")
         rve = json.load(open(os.path.join(out, "config.json")))["rve"]
         alt = os.path.join(work, "alt.csv")
-        subprocess.run([py, "-c", code % (ROOT, rve, alt)], check=True, stdout=subprocess.DEVNULL)
+        subprocess.run([py, "-c", code % (rve, alt)], check=True, stdout=subprocess.DEVNULL)
         alt = read_csv(alt)
         rows = []
         for strain in (0.01, 0.02, 0.03, 0.05):

@@ -15,13 +15,11 @@ Writes benchmarks/results/band_location.csv and band_location.png.
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, ROOT, write_figure, write_rows  # noqa: E402
+from runner import PY, ROOT, write_figure, write_rows
 
 CASE = ["--mesh", 4, 8, "--particles", 100, "--steps", 32, "--strain-per-step", 1.25e-3]
 MATERIALS = {"one packing": [], "field of 8 packings": ["--rve-field", 8]}

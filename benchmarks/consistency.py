@@ -14,13 +14,11 @@ import argparse
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import RESULTS, ROOT, write_rows  # noqa: E402
+from runner import RESULTS, ROOT, write_rows
 
 
 def cavity(checkout, out):
@@ -57,7 +55,6 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    sys.path.insert(0, ROOT)
     from yade_rve.file_io import save_figure
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for name, style in (("consistent", "C0o-"), ("previous", "C3s--")):

@@ -7,13 +7,10 @@ the initial excess p0, and the settlement's relative deviation, against the seri
 """
 import csv
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from benchmarks.runner import RESULTS  # noqa: E402
-from coupling.scenes.consolidation import Column, errors, run_column  # noqa: E402
+from benchmarks.runner import RESULTS
+from coupling.scenes.consolidation import Column, errors, run_column
 
 FACTORS = (0.1, 0.3, 0.6)
 

@@ -21,14 +21,12 @@ continuation_ensemble_curves.csv (q/p per step) and continuation_ensemble.png.  
 """
 import argparse
 import os
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from acceptance import CASE, VARIANTS as ACCEPTANCE  # noqa: E402
-from runner import qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
+from acceptance import CASE, VARIANTS as ACCEPTANCE
+from runner import qp_error, read_rows, run_demo, write_figure, write_rows
 
 VARIANTS = {n: ACCEPTANCE[n] for n in ("tight", "default", "restarts")}
 # candidates run only when named with --only (against the tight runs kept in the curves file)

@@ -8,13 +8,11 @@ and records evaluations per step, cuts and the q/p reached.
 Usage: scripts/py benchmarks/correction.py     Writes benchmarks/results/correction.csv.
 """
 import os
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import run_demo, write_rows  # noqa: E402
+from runner import run_demo, write_rows
 
 UTOLS = [1e-2, 3e-2, 1e-1, 1e9]  # 1e9: the residual alone
 

@@ -14,13 +14,11 @@ ensemble.png.  Not a timed test.
 """
 import argparse
 import os
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, read_rows, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, read_rows, write_rows
 
 LEVELS = np.round(np.arange(0.005, 0.1001, 0.005), 4)
 
@@ -72,7 +70,6 @@ def plot(rows, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    sys.path.insert(0, ROOT)
     from yade_rve.file_io import save_figure
     x = 100 * np.array([r["axial_strain"] for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))

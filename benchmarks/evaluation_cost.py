@@ -28,9 +28,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from runner import write_figure, write_rows  # noqa: E402
+from runner import write_figure, write_rows
 
 CASES = ("begin", "finish", "continued", "continued, in place")
 RATE = 3e-5

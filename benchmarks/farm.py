@@ -31,8 +31,7 @@ import os
 import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import RESULTS, ROOT, timed_command  # noqa: E402
+from runner import RESULTS, ROOT, timed_command
 
 PARTS = [("stepping_bound", "DEM stepping / workers (the bound)"),
          ("rve_other_seconds", "RVE deformation set-up + homogenisation / workers"),

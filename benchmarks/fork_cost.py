@@ -24,9 +24,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from runner import write_figure, write_rows  # noqa: E402
+from runner import write_figure, write_rows
 
 MADV_POPULATE_WRITE = 23  # linux/mman.h
 CASES = ("in place", "fork", "fork, prefaulted")

@@ -22,8 +22,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, ROOT  # noqa: E402
+from runner import PY
 
 AXIAL_PER_STEP = 1e-3 / 35   # a 0.1 % axial step in 35 DEM steps (the DEM rate 3e-5 and YADE's lag step)
 LATERAL_PER_STEP = 0.12 * AXIAL_PER_STEP  # the lateral expansion that goes with it
@@ -31,7 +30,6 @@ LATERAL_PER_STEP = 0.12 * AXIAL_PER_STEP  # the lateral expansion that goes with
 
 def measure(steps=300, blocks=10):
     """In this process: microseconds per DEM step over each of ``blocks`` blocks of ``steps`` steps."""
-    sys.path.insert(0, ROOT)
     from coupling.rve_files import prepared_rve
     from yade_rve import deformation
     from yade_rve.rve import RVE

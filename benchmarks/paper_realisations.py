@@ -40,10 +40,9 @@ import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from acceptance import VARIANTS as ACCEPTANCE  # noqa: E402
-from paper_scale import VARIANTS as PAPER_SCALE, columns, result_stem  # noqa: E402
-from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows  # noqa: E402
+from acceptance import VARIANTS as ACCEPTANCE
+from paper_scale import VARIANTS as PAPER_SCALE, columns, result_stem
+from runner import RESULTS, qp_error, read_rows, run_demo, write_figure, write_rows
 
 TIGHT = "tight, to 2 %"
 CONVERGED = "converged curve (mean of the tight runs)"

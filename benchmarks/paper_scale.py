@@ -27,9 +27,8 @@ import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from machine_pace import machine_pace  # noqa: E402
-from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows  # noqa: E402
+from machine_pace import machine_pace
+from runner import PY, RESULTS, ROOT, qp_error, read_rows, timed_command, write_figure, write_rows
 
 VARIANTS = {"default": [], "restarts": ["--continuation", "off"], "default 2 ranks": [],
             "branch 0.1": ["--branch-distance", "0.1"],  # a candidate (benchmarks/README.md)

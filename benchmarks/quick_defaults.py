@@ -17,13 +17,13 @@ Usage: scripts/py benchmarks/quick_defaults.py [DEMO ...]   (about 15 min for al
 import glob
 import json
 import os
+
 import re
 import shutil
 import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, read_rows, timed_command, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, read_rows, timed_command, write_rows
 
 DEMOS = ("biaxial", "cyclic_simple_shear", "cavity_inflation", "footing", "retaining_wall", "triaxial",
          "undrained_biaxial")

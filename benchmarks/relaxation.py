@@ -15,14 +15,10 @@ minute.  Writes benchmarks/results/relaxation.csv and relaxation.png.
 
 Usage: scripts/py benchmarks/relaxation.py
 """
-import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from runner import write_figure, write_rows  # noqa: E402
+from runner import write_figure, write_rows
 
 STEP = np.array([[3e-4, 0.0], [0.0, -1e-3]])
 KINKS = {"a 0.90": (0.90, 1.0), "a 0.97": (0.97, 1.0), "a 1.03": (1.03, 1.0), "a 1.10": (1.10, 1.0),

@@ -22,14 +22,12 @@ Usage: scripts/py benchmarks/reuse_probe.py   (about 2 min; writes results/reuse
        results/reuse_probe_linear.csv: the two reuses' errors by move)
 """
 import os
-import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from acceptance import CASE  # noqa: E402
-from runner import run_demo_here, write_rows  # noqa: E402
+from acceptance import CASE
+from runner import run_demo_here, write_rows
 
 TOLERANCES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 3e-1)
 

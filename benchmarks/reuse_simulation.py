@@ -27,15 +27,13 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from acceptance import CASE  # noqa: E402
-from continuation_ensemble import as_response, mean_se, qp, signed  # noqa: E402
-from reuse_probe import voigt_strain  # noqa: E402
-from runner import PY, qp_error, read_rows, run_demo_here, write_rows  # noqa: E402
+from acceptance import CASE
+from continuation_ensemble import as_response, mean_se, qp, signed
+from reuse_probe import voigt_strain
+from runner import PY, qp_error, read_rows, run_demo_here, write_rows
 
 VARIANTS = {"default": (0.0, 0.0), "reuse 0.1, half tangent": (0.1, 0.5), "reuse 0.1, plain": (0.1, 0.0)}
 

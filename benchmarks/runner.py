@@ -11,7 +11,6 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
 PY = os.path.join(ROOT, "scripts", "py")
-sys.path.insert(0, ROOT)
 
 
 def run_demo(demo, out, opts, check=True):

@@ -12,15 +12,14 @@ rve_size_3d.png.  Not a timed test.
 """
 import argparse
 import os
-import sys
 import tempfile
 import time
+
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import RESULTS, read_rows, write_rows  # noqa: E402
+from runner import RESULTS, read_rows, write_rows
 
 LEVELS = np.round(np.arange(0.005, 0.0501, 0.005), 4)
 RATE = 1e-5

@@ -29,8 +29,7 @@ import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import pareto, read_rows, run_demo, write_rows, yade_reference  # noqa: E402
+from runner import pareto, read_rows, run_demo, write_rows, yade_reference
 
 STRAIN = 0.03          # single-element runs go to 3 % axial strain (through the peak)
 BIAXIAL_STRAIN = 0.05  # quick biaxial mesh runs to 5 %

@@ -18,14 +18,14 @@ evaluations, cuts and the residual of every iteration, ';'-separated) and stabil
 """
 import argparse
 import os
+
 import re
 import sys
 import tempfile
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import read_rows, run_demo, write_rows  # noqa: E402
+from runner import read_rows, run_demo, write_rows
 
 METHODS = [  # (label, options)
     ("eq5+aitken+cuts", ["--tangent", "eq5", "--acceleration", "aitken", "--max-cuts", 4]),

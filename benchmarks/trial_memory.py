@@ -17,13 +17,10 @@ Usage: scripts/py benchmarks/trial_memory.py [--dim 3] [RVES ...]
 """
 import argparse
 import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from runner import write_rows  # noqa: E402
+from runner import write_rows
 
 # a load step's increment (lateral extension, axial compression): biaxial (2D), triaxial (3D)
 STEPS = {2: np.array([[3e-4, 0.0], [0.0, -1e-3]]), 3: np.diag([1.5e-4, 1.5e-4, -1e-3])}

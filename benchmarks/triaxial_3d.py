@@ -17,12 +17,10 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, ROOT, write_rows  # noqa: E402
+from runner import PY, ROOT, write_rows
 
 ORIGINAL_CORE_SECONDS = 4.5 * 24 * 3600 * 16 / (8192 * 100)  # per RVE load step, the authors' figure
 PAPER_RVES, PAPER_STEPS = 8192, 100

@@ -13,6 +13,7 @@ Without python3-escript it says so and exits 0 (nothing is written).
 """
 import glob
 import os
+
 import re
 import shutil
 import subprocess
@@ -22,8 +23,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from runner import PY, RESULTS, ROOT, write_rows  # noqa: E402
+from runner import PY, RESULTS, ROOT, write_rows
 
 EXAMPLES = "/usr/share/doc/yade/examples/FEMxDEM"
 MODULES = "/usr/lib/x86_64-linux-gnu/yade-double/py/yade/FEMxDEM"
@@ -73,10 +73,10 @@ def run_original(src):
 def project_rve(src, work):
     """The original's packing (0.yade.gz) as a project RVE: .xml.bz2 and its summary .json."""
     rve = os.path.join(work, "original_rve.xml.bz2")
-    code = ("import sys, json; sys.path.insert(0, %r)\n"
+    code = ("import json\n"
             "from yade_rve.yade_env import O\nfrom yade_rve import homogenise\n"
             "O.load(%r); O.save(%r)\njson.dump(homogenise.summary(), open(%r, 'w'))\n"
-            % (ROOT, os.path.join(src, "0.yade.gz"), rve, rve[:-8] + ".json"))
+            % (os.path.join(src, "0.yade.gz"), rve, rve[:-8] + ".json"))
     subprocess.run([PY, "-c", code], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return rve
 

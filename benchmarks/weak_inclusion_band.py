@@ -14,15 +14,13 @@ Writes benchmarks/results/weak_inclusion_band.csv and weak_inclusion_band.png.
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from band_location import band  # noqa: E402
-from runner import PY, ROOT, write_figure, write_rows  # noqa: E402
+from band_location import band
+from runner import PY, ROOT, write_figure, write_rows
 
 LAYOUTS = [("1 rank, 2 workers", 0, 2), ("1 rank, 1 worker", 0, 1), ("2 ranks, 1 worker each", 2, 1),
            ("2 ranks, 2 workers each", 2, 2)]

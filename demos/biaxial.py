@@ -5,15 +5,11 @@ platens under 100 kPa lateral pressure, a DEM RVE at every Gauss point; compare
 the global response with the pure-DEM RVE test; write response.csv, response.png
 and fields.xdmf.  ``--paper``: 8 x 16 elements, 400-disc RVEs, 100 steps of 1e-3.
 """
-import os
+import argparse
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from coupling import options  # noqa: E402
-from coupling.scenes.biaxial import run_biaxial_with_reference  # noqa: E402
+from coupling import options
+from coupling.scenes.biaxial import run_biaxial_with_reference
 
 # the quick default and the DEM rate (strain per DEM step; the original authors used 1e-5): chosen on the speed
 # against accuracy chart, benchmarks/README.md; checkpoints by wall time (coupling.io.checkpoint.Policy)

@@ -9,17 +9,12 @@ ratio, particle rotation, ...) and the step where localisation starts.
 ``--mesh NR NT``: element rings and sectors.  ``--paper``: 16 x 16 eight-node
 elements of 400-disc RVEs in 100 steps.
 """
-import os
+import argparse
+import math
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-import math  # noqa: E402
-
-from coupling import options, run  # noqa: E402
-from coupling.scenes.cavity import CavitySpecimen, cavity_report  # noqa: E402
+from coupling import options, run
+from coupling.scenes.cavity import CavitySpecimen, cavity_report
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)

@@ -10,15 +10,11 @@ micro output of the middle Gauss point.  ``--single-element``: one element,
 compared with the pure-DEM cyclic test of the same RVE under the same control.
 ``--paper``: 15 x 10 elements of 400-disc RVEs.
 """
-import os
+import argparse
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from coupling import options, run  # noqa: E402
-from coupling.scenes.simple_shear import SimpleShearSpecimen, cyclic_report  # noqa: E402
+from coupling import options, run
+from coupling.scenes.simple_shear import SimpleShearSpecimen, cyclic_report
 
 QUICK = dict(mesh=[3, 2], particles=100, steps=1000, strain=4e-3, rtol=1e-2)
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists

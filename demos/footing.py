@@ -8,18 +8,14 @@ pressure), fields.xdmf (the mechanism: accumulated deviatoric strain, void ratio
 pure-DEM biaxial test and Prandtl's bearing capacity with its friction angle (bearing.json, response.png).
 ``--paper``: the authors' mesh size (2406 triangles: 7218 RVEs; theirs has 2500) and 58 steps of 0.25 mm.
 """
-import os
+import argparse
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI
 
-import argparse  # noqa: E402
-
-from mpi4py import MPI  # noqa: E402
-
-from coupling import options, run  # noqa: E402
-from coupling.scenes.footing import FootingSpecimen, footing_report  # noqa: E402
-from coupling.io.mesh_files import MeshError  # noqa: E402
+from coupling import options, run
+from coupling.scenes.footing import FootingSpecimen, footing_report
+from coupling.io.mesh_files import MeshError
 
 QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 QUICK_SIZES = (0.025, 0.15)   # m: element size at the footing and far from it

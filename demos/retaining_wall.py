@@ -10,19 +10,16 @@ response.png in OUT).  ``--mode active`` or ``passive`` runs one of the two (in 
 ``--resume``).  ``--paper``: the authors' 40 x 20 eight-node quadrilaterals (3200 RVEs) and 100 steps of
 0.17 mm.
 """
+import argparse
+import copy
 import os
 import shutil
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI
 
-import argparse  # noqa: E402
-import copy  # noqa: E402
-
-from mpi4py import MPI  # noqa: E402
-
-from coupling import options, run  # noqa: E402
-from coupling.scenes.retaining_wall import MODES, RetainingWallSpecimen, wall_report  # noqa: E402
+from coupling import options, run
+from coupling.scenes.retaining_wall import MODES, RetainingWallSpecimen, wall_report
 
 QUICK = dict(mesh=[8, 4], particles=100, steps=40, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists

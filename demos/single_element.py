@@ -6,16 +6,11 @@ DEM strain rate; compare q/p and volumetric strain.  2D (default): one Q1
 element of 4 disc RVEs against the biaxial test.  ``--dim 3``: one 8-node brick
 of 8 sphere RVEs against the triaxial test (lateral stresses held, free shears).
 """
-import os
-import sys
+import argparse
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from coupling import options  # noqa: E402
-from coupling.scenes.biaxial import run_biaxial_with_reference  # noqa: E402
-from coupling.scenes.triaxial import run_triaxial_with_reference  # noqa: E402
+from coupling import options
+from coupling.scenes.biaxial import run_biaxial_with_reference
+from coupling.scenes.triaxial import run_triaxial_with_reference
 
 PARTICLES = {2: 400, 3: 1000}  # 3D: the RVE size study (benchmarks/README.md)
 

@@ -8,15 +8,11 @@ volumetric strain, sxx, syy, szz, p, q, iterations, ...), response.png and
 fields.xdmf.  ``--paper``: the authors' 8 x 8 x 16 bricks (20-node, 8 Gauss
 points: 8192 RVEs), 100 steps of 1e-4 m; see the README for its measured cost.
 """
-import os
+import argparse
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from coupling import options  # noqa: E402
-from coupling.scenes.triaxial import run_triaxial_with_reference  # noqa: E402
+from coupling import options
+from coupling.scenes.triaxial import run_triaxial_with_reference
 
 # 500 spheres: 5 % seed-to-seed q/p scatter (README)
 QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)

@@ -12,16 +12,12 @@ Undrained by the boundaries (none drained, the default, as the authors'), or thr
 loading rate (``--drained top`` with a small ``--permeability`` and a fast ``--axial-rate``: undrained; a
 large one and a slow rate: drained).  ``--paper``: the authors' 8 x 16 mesh, 400 steps of 0.1 s at 1e-4 m/s.
 """
-import os
+import argparse
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from coupling import options, run  # noqa: E402
-from coupling.porous import KOZENY_CARMAN_PREFACTOR, PoreFluid  # noqa: E402
-from coupling.scenes.undrained import SaturatedBiaxialSpecimen, against_undrained_reference  # noqa: E402
+from coupling import options, run
+from coupling.porous import KOZENY_CARMAN_PREFACTOR, PoreFluid
+from coupling.scenes.undrained import SaturatedBiaxialSpecimen, against_undrained_reference
 
 QUICK = dict(mesh=[2, 4], particles=400, steps=40, strain=None, rtol=3e-3)  # rtol: the force residual stalls
 # near 1e-3 past 1.5 % strain here (the 400-disc RVEs' stress noise; the fluid residual is then below 1e-4)

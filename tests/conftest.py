@@ -1,6 +1,6 @@
 import os
 import subprocess
-import sys
+
 from pathlib import Path
 
 import numpy as np
@@ -8,12 +8,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = "/usr/bin/python3"
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 # HWLOC_COMPONENTS: a test script that starts MPI before importing coupling must not probe the X displays that
 # render tests' Xvfb servers come and go on (see coupling/__init__.py): measured, "X connection to :1 broken"
 # killed a singleton's start-up once in CI
-ENV = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1",
+ENV = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]), OMPI_ALLOW_RUN_AS_ROOT="1",
            OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", HWLOC_COMPONENTS="-gl")
 
 

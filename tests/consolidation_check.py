@@ -1,14 +1,11 @@
 """Terzaghi consolidation on the u-p solver (elastic test double), for tests/test_porous.py; run with Debian's
 Python, optionally under mpirun.  Prints one RESULT json on rank 0: errors at three times and the profiles."""
 import json
-import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI
 
-from mpi4py import MPI  # noqa: E402
-
-from coupling.scenes.consolidation import Column, errors, run_column  # noqa: E402
+from coupling.scenes.consolidation import Column, errors, run_column
 
 
 def main(cells, dT):

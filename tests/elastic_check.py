@@ -26,21 +26,18 @@ with ey = log(h / H), and syy = -p + lam ex + (lam + 2 mu) ey.
 Prints (rank 0) one JSON line ``RESULT {...}`` of measured and expected values; the test asserts.
 """
 import json
-import os
 import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI
 
-from mpi4py import MPI  # noqa: E402
-
-from coupling.farms.elastic import ElasticFarm  # noqa: E402
-from coupling.conditions import Dirichlet, Pressure  # noqa: E402
-from coupling.newton import NewtonOptions  # noqa: E402
-from coupling.solver import MultiscaleSolver  # noqa: E402
-from coupling.scenes.biaxial import BiaxialSpecimen  # noqa: E402
-from coupling.specimen import rectangle_edges, rectangle_mesh  # noqa: E402
+from coupling.farms.elastic import ElasticFarm
+from coupling.conditions import Dirichlet, Pressure
+from coupling.newton import NewtonOptions
+from coupling.solver import MultiscaleSolver
+from coupling.scenes.biaxial import BiaxialSpecimen
+from coupling.specimen import rectangle_edges, rectangle_mesh
 
 comm = MPI.COMM_WORLD
 check = sys.argv[1]

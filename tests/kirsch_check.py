@@ -25,19 +25,16 @@ max |u| at the dofs; ``ten_percent``: the errors against 1.1 x Kirsch.  Gauss po
 point's (original cell, point, sxx, syy, sxy) for comparing partitions.
 """
 import json
-import os
 import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI
 
-from mpi4py import MPI  # noqa: E402
-
-from coupling.conditions import Dirichlet  # noqa: E402
-from coupling.farms.elastic import ElasticFarm  # noqa: E402
-from coupling.newton import NewtonOptions  # noqa: E402
-from coupling.solver import MultiscaleSolver  # noqa: E402
+from coupling.conditions import Dirichlet
+from coupling.farms.elastic import ElasticFarm
+from coupling.newton import NewtonOptions
+from coupling.solver import MultiscaleSolver
 
 comm = MPI.COMM_WORLD
 H_HOLE = float(sys.argv[1]) if len(sys.argv) > 1 else 0.05

@@ -7,10 +7,8 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from yade_rve import packing  # noqa: E402
-from yade_rve.yade_env import O  # noqa: E402
+from yade_rve import packing
+from yade_rve.yade_env import O
 
 MATERIAL = dict(young=1.2e9, ks_kn=0.5, friction=0.4, damping=0.2, contact_law="cohesive-rolling",
                 rolling_stiffness=1.5, rolling_friction=0.2, normal_cohesion=3e6, shear_cohesion=5e6)

@@ -3,14 +3,11 @@
 KIND: ``footing`` (the footing half-domain with its physical groups, coarse), ``inverted`` (the same with one
 triangle's nodes reversed), ``cubic`` (the same with 10-node triangles), ``linear`` (with 3-node triangles).
 """
-import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import gmsh
 
-import gmsh  # noqa: E402
-
-from coupling.scenes.footing import footing_model  # noqa: E402
+from coupling.scenes.footing import footing_model
 
 kind, path = sys.argv[1], sys.argv[2]
 gmsh.initialize()

@@ -4,15 +4,12 @@
 ``coupling.run`` does); every rank must go on.  ``raise``: after the checks, rank 1 alone raises; the job
 must end with an error, not wait for rank 1 in a collective.
 """
+import argparse
 import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import argparse  # noqa: E402
-
-from mpi4py import MPI  # noqa: E402
+from mpi4py import MPI
 
 from coupling import options
 

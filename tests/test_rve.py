@@ -124,10 +124,10 @@ def test_commit_and_revert(checks):
 
 def test_saved_state_steps_the_same_in_another_process(checks):
     r, work = checks
-    code = ("import sys, json, numpy as np; sys.path.insert(0, %r)\n"
+    code = ("import json, numpy as np\n"
             "from yade_rve.rve import RVE\n"
             "s = RVE(%r).apply(np.array([[4e-4, 2e-4], [-1e-4, -1e-3]]))[0]\n"
-            "print('RESULT', json.dumps(s.tolist()))") % (str(ROOT), str(work / "committed.xml.bz2"))
+            "print('RESULT', json.dumps(s.tolist()))") % str(work / "committed.xml.bz2")
     out = run_py("-c", code)
     other = np.array(json.loads(out.split("RESULT")[-1]))
     assert np.abs(other - np.array(r["in_memory_next"])).max() <= 1e-9 * np.abs(other).max()
@@ -258,10 +258,10 @@ def test_3d_commit_revert_and_saved_state(checks_3d):
     m = r["micro"]
     assert set(m) == set(MICRO_KEYS) and 0.4 < m["void_ratio"] < 0.8
     assert abs(m["fabric_xx"] + m["fabric_yy"] + m["fabric_zz"] - 1) < 1e-9 and m["rotation"] >= 0
-    code = ("import sys, json, numpy as np; sys.path.insert(0, %r)\n"
+    code = ("import json, numpy as np\n"
             "from yade_rve.rve import RVE\n"
             "dH = np.array([[4e-4, 2e-4, -1e-4], [-1e-4, 3e-4, 2e-4], [1e-4, -2e-4, -1e-3]])\n"
-            "print('RESULT', json.dumps(RVE(%r).apply(dH)[0].tolist()))") % (str(ROOT), str(work / "committed.xml.bz2"))
+            "print('RESULT', json.dumps(RVE(%r).apply(dH)[0].tolist()))") % str(work / "committed.xml.bz2")
     other = np.array(json.loads(run_py("-c", code).split("RESULT")[-1]))
     assert np.abs(other - np.array(r["in_memory_next"])).max() <= 1e-9 * np.abs(other).max()
 

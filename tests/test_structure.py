@@ -64,7 +64,8 @@ def test_a_demo_run_by_a_python_without_debians_packages_runs_again_under_debian
     """``python3 demos/...`` under an interpreter that sees none of Debian's packages (a pyenv python3 first on
     PATH; here Debian's own with -S, no site-packages) is run again by scripts/py with the same arguments; a
     second failure gets an error that names the fix, before any work."""
-    env = {k: v for k, v in ENV.items() if k not in ("FEMXDEM_RERUN", "PYTHONPATH")}
+    # PYTHONPATH: the package importable, as an install or scripts/py makes it; -S: none of Debian's packages
+    env = {k: v for k, v in ENV.items() if k != "FEMXDEM_RERUN"}
     cmd = [PY, "-S", str(ROOT / "demos" / "biaxial.py"), "--help"]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     assert p.returncode == 0, p.stderr

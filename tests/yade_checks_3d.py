@@ -9,12 +9,10 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from yade_rve import packing, homogenise  # noqa: E402
-from yade_rve.exchange import VOIGT_PAIRS  # noqa: E402
-from yade_rve.rve import RVE  # noqa: E402
-from yade_rve.yade_env import O, utils  # noqa: E402
+from yade_rve import packing, homogenise
+from yade_rve.exchange import VOIGT_PAIRS
+from yade_rve.rve import RVE
+from yade_rve.yade_env import O, utils
 
 
 def tensor(v):

@@ -107,8 +107,9 @@ def run_references(args):
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
     here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(here)  # the job imports yade_rve from this checkout
     env = dict(os.environ, OMP_NUM_THREADS="1", FEMXDEM_REFERENCES_OUT=out,
-               YADE_RVE_ROOT=os.path.dirname(here))
+               PYTHONPATH=root + (os.pathsep + os.environ["PYTHONPATH"] if os.environ.get("PYTHONPATH") else ""))
     cmd = ["yade-batch", "-j", str(args.jobs), "--job-threads", "1", "--log", os.path.join(out, "job.%.log"),
            os.path.abspath(args.table), os.path.join(here, "reference_job.py")]
     proc = subprocess.run(cmd, env=env, cwd=out, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -8,25 +8,22 @@ Run by ``yade-batch TABLE yade_rve/batch_job.py``; each table line gives
 ``evaluate``; ``continue``, a continued evaluation of the step whose first increment is ``fh00 ... fh22``
 (RVE.apply); or ``state`` for the stress and Eq. 5 tangent of ``state`` itself (no DEM
 step, no trial file; info zero).
-Outputs are written atomically, so a crashed job leaves no partial result.
+Outputs are written atomically, so a crashed job leaves no partial result.  The job imports ``yade_rve``:
+this checkout on ``PYTHONPATH`` (the batch farm sets it) or the package installed.
 """
-import os
-import sys
 
-sys.path.insert(0, os.environ.get("YADE_RVE_ROOT") or os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import numpy as np
+from yade import utils
 
-import numpy as np  # noqa: E402
-from yade import utils  # noqa: E402
-
-from yade_rve.exchange import batch_job_parameters  # noqa: E402
+from yade_rve.exchange import batch_job_parameters
 
 utils.readParamsFromTable(**batch_job_parameters(), noTableOk=True)
-from yade.params import table  # noqa: E402
+from yade.params import table
 
-from yade_rve.rve import RVE  # noqa: E402
-from yade_rve import homogenise  # noqa: E402
-from yade_rve.file_io import atomic_path  # noqa: E402
-from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS  # noqa: E402
+from yade_rve.rve import RVE
+from yade_rve import homogenise
+from yade_rve.file_io import atomic_path
+from yade_rve.exchange import STEP_INFO_KEYS, MICRO_KEYS
 
 rve = RVE(table.state, strain_per_step=table.rate, relax_tol=table.relax, tail=table.tail)
 if table.mode == "state":

@@ -2,20 +2,18 @@
 
 Table columns (all optional): particles, pressure (Pa), seed, loose (0/1), test ('biaxial' or
 'simple-shear'), strain (axial or shear strain to reach), rate (strain per DEM step).  The
-results go to ``$FEMXDEM_REFERENCES_OUT/line_<table line>/`` (rve.xml.bz2, rve.json, response.csv).
+results go to ``$FEMXDEM_REFERENCES_OUT/line_<table line>/`` (rve.xml.bz2, rve.json, response.csv).  It imports ``yade_rve`` through ``PYTHONPATH``, which
+``python -m yade_rve references`` sets.
 """
 import os
-import sys
 
-sys.path.insert(0, os.environ.get("YADE_RVE_ROOT") or os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from yade import utils  # noqa: E402
+from yade import utils
 
 utils.readParamsFromTable(particles=400, pressure=1e5, seed=1, loose=0, test="biaxial", strain=0.05, rate=1e-5,
                           noTableOk=True)
-from yade.params import table  # noqa: E402
+from yade.params import table
 
-from yade_rve import packing, reference  # noqa: E402
+from yade_rve import packing, reference
 
 line = os.environ.get("YADE_BATCH", "table:0").split(":")[-1]  # set by yade-batch: TABLE:LINE
 out = os.path.join(os.environ["FEMXDEM_REFERENCES_OUT"], f"line_{line}")

@@ -1,18 +1,16 @@
 """The yade-batch RVE job with faults injected (see tests.faults): run by yade-batch in its place."""
 import os
-import sys
 
 ROOT = os.environ.get("YADE_RVE_ROOT")
-sys.path[:0] = [ROOT, os.path.join(ROOT, "tests")]
 
-from yade import utils  # noqa: E402
+from yade import utils
 
-from yade_rve.exchange import batch_job_parameters  # noqa: E402
+from yade_rve.exchange import batch_job_parameters
 
 utils.readParamsFromTable(**batch_job_parameters(), noTableOk=True)
-from yade.params import table  # noqa: E402
+from yade.params import table
 
-import faults  # noqa: E402
+import faults
 
 gp = tuple(int(x) for x in os.path.basename(table.state).split(".")[0].split("_")[1:3])
 fault = faults.injected(gp)

@@ -3,10 +3,9 @@ import os
 import sys
 
 TESTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path[:0] = [os.path.dirname(TESTS), TESTS]
 
-import faults  # noqa: E402
-from yade_rve import worker  # noqa: E402
+import faults
+from yade_rve import worker
 
 real = worker.evaluate_one
 
