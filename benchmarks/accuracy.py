@@ -18,7 +18,7 @@ RESULTS = os.path.join(ROOT, "benchmarks", "results")
 
 
 def main():
-    from coupling.scenes.biaxial import deviations
+    from coupling.comparisons.biaxial import deviations
     from yade_rve.file_io import read_csv
     py = os.path.join(ROOT, "scripts", "py")
     with tempfile.TemporaryDirectory() as work:

@@ -10,7 +10,8 @@ import os
 import time
 
 from benchmarks.runner import RESULTS
-from coupling.scenes.consolidation import Column, errors, run_column
+from coupling.scenes.consolidation import Column, run_column
+from coupling.comparisons.consolidation import errors
 
 FACTORS = (0.1, 0.3, 0.6)
 

@@ -5,7 +5,8 @@ its last run keeps that run's answer (and, if the iterate is accepted, runs its 
 building it, this measures how far each RVE's increment moves between a step's evaluations in a real run:
 biaxial 4 x 8, 128 RVEs of 400 discs, 40 steps of 0.1 % (the acceptance benchmark's case), the defaults
 (continued evaluations), no reference / micro output / checkpoints.  The solver's evaluations are recorded
-in-process (the demo runs unchanged); the reuse decision is then replayed on the recorded increments.
+in-process by an observer (coupling.api.Observer; the demo runs unchanged); the reuse decision is then
+replayed on the recorded increments.
 
 For each tolerance tol (relative to the step's RMS increment, sqrt(mean |dH|^2) of its first evaluation; a
 move is max |dH - dH_last run| over the components): the tails the continued evaluations would run with
@@ -27,44 +28,46 @@ import tempfile
 import numpy as np
 
 from acceptance import CASE
-from runner import run_demo_here, write_rows
+from coupling.api import Observer
+from runner import ROOT, write_rows
 
 TOLERANCES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 3e-1)
 
 
-def recorded_steps(out, answers=None):
-    """Run the demo in this process, recording each accepted step's evaluations: a list (per step) of the
-    (n_gp, dim*dim) increments its evaluations ran, the first one not continued.  ``answers``, a list, gets
-    per step the evaluations' (stress (n_gp, size), tangent (n_gp, size * size)) and the step's converged
-    stress before it (Voigt, Pa)."""
-    import coupling.solver as solver
-    steps, current, replies = [], [], []
-    evaluate, accept = solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept
+class Recorder(Observer):
+    """Each accepted step's evaluations, as a run's observer: ``steps`` (per step, the (n_gp, dim*dim)
+    increments its evaluations ran, the first one not continued) and ``answers`` (per step, the evaluations'
+    (stress (n_gp, size), tangent (n_gp, size * size)) and the step's converged stress before it; Voigt, Pa)."""
 
-    def recording_evaluate(self, continued=False):
-        note = evaluate(self, continued)
-        if note is not None:
-            if "(continued)" not in note:
-                current.clear()  # a restart or a new attempt: the path begins again
-                replies.clear()
-            current.append(self.q.gradient(self.du).reshape(self.q.n, -1).copy())
-            replies.append(tuple(np.array(a, dtype=float).reshape(self.q.n, -1) for a in self._trial))
-        return note
+    def __init__(self):
+        self.steps, self.answers, self.current, self.replies, self.before = [], [], [], [], None
 
-    def recording_accept(self):
-        steps.append(list(current))
-        if answers is not None:
-            answers.append((list(replies), np.array(self.stress_conv, dtype=float).reshape(self.q.n, -1)))
-        current.clear()
-        replies.clear()
-        accept(self)
+    def evaluation(self, solver, increments, stress, tangent, info, continued):
+        if self.before is None:
+            self.before = np.array(solver.stress_conv, dtype=float).reshape(solver.q.n, -1)
+        if not continued:
+            self.current.clear()  # a restart or a new attempt: the path begins again
+            self.replies.clear()
+        n = len(increments)
+        self.current.append(np.array(increments, dtype=float).reshape(n, -1))
+        self.replies.append((np.array(stress, dtype=float).reshape(n, -1), np.array(tangent, dtype=float).reshape(n, -1)))
 
-    solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = recording_evaluate, recording_accept
-    try:
-        run_demo_here("biaxial", "--out", out, "--no-reference", "--no-micro", "--checkpoint-every", "0", *CASE)
-    finally:
-        solver.MultiscaleSolver.evaluate, solver.MultiscaleSolver.accept = evaluate, accept
-    return steps
+    def step(self, row, report, solver):
+        self.steps.append(list(self.current))
+        self.answers.append((list(self.replies), self.before))
+        self.current, self.replies, self.before = [], [], None
+
+
+def recorded_steps(out):
+    """Run the demo's biaxial case in this process with a Recorder watching; return the Recorder."""
+    import runpy
+    from coupling.comparisons.biaxial import run_biaxial_with_reference
+    demo = runpy.run_path(os.path.join(ROOT, "demos", "biaxial.py"))
+    args = demo["arguments"](["--out", out, "--no-reference", "--no-micro", "--checkpoint-every", "0",
+                              *map(str, CASE)])
+    recorder = Recorder()
+    run_biaxial_with_reference(args, "reuse probe", observers=[recorder])
+    return recorder
 
 
 def replayed_tails(steps, tol):
@@ -150,9 +153,9 @@ def linear_prediction_rows(steps, answers):
 
 
 def main():
-    answers = []
     with tempfile.TemporaryDirectory() as tmp:
-        steps = recorded_steps(os.path.join(tmp, "run"), answers)
+        recorder = recorded_steps(os.path.join(tmp, "run"))
+    steps, answers = recorder.steps, recorder.answers
     rows = []
     for tol in TOLERANCES:
         reused, ran = replayed_tails(steps, tol)

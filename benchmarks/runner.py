@@ -6,7 +6,6 @@ import csv
 import json
 import os
 import subprocess
-import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
@@ -40,18 +39,6 @@ def timed_command(cmd, name):
     if p.returncode != 0:
         raise SystemExit(f"{name} failed ({p.returncode}):\n{p.stdout[-3000:]}")
     return p.stdout, seconds
-
-
-def run_demo_here(name, *args):
-    """Run ``demos/<name>.py`` with ``args`` in this process, so that a benchmark can wrap the solver's methods
-    first; raise if it exits with an error."""
-    import runpy
-    sys.argv = [os.path.join(ROOT, "demos", f"{name}.py"), *map(str, args)]
-    try:
-        runpy.run_path(sys.argv[0], run_name="__main__")
-    except SystemExit as e:
-        if e.code not in (None, 0):
-            raise
 
 
 def yade_reference(rve, out, *opts):

@@ -58,7 +58,7 @@ def single_element_options(s):
 
 
 def measure(name, knob, value, demo, opts, ref, work, is_default):
-    from coupling.scenes.biaxial import deviations
+    from coupling.comparisons.biaxial import deviations
     code, ms, t, _ = run_demo(demo, os.path.join(work, name), opts)
     rms, dev = deviations(ms, ref)
     solve = t["wall_seconds"] - t["setup_seconds"]

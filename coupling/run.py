@@ -60,14 +60,15 @@ def retuned_config(out, step, retuned):
     atomic_write_text(path, json.dumps(config, indent=1, default=str))
 
 
-def run(specimen, args, title, alongside=None):
+def run(specimen, args, title, alongside=None, observers=()):
     """Run (or, with ``args.resume``, continue) the multiscale problem of ``specimen`` with a demo's command-line
-    options ``args`` (:func:`coupling.options.run_objects` makes the API's objects of them); return the rows."""
+    options ``args`` (:func:`coupling.options.run_objects` makes the API's objects of them) and ``observers``
+    (coupling.api.Observer); return the rows."""
     from coupling.api import solve
     from coupling.options import run_objects
     objects = run_objects(args)
     return solve(specimen, args.steps, title=title, resume=bool(args.resume), alongside=alongside,
-                 options=vars(args), retuned=getattr(args, "retuned", {}), **objects)
+                 options=vars(args), retuned=getattr(args, "retuned", {}), observers=observers, **objects)
 
 
 def mesh_label(specimen):

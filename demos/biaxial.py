@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from coupling import options
-from coupling.scenes.biaxial import run_biaxial_with_reference
+from coupling.comparisons.biaxial import run_biaxial_with_reference
 
 # the quick default and the DEM rate (strain per DEM step; the original authors used 1e-5): chosen on the speed
 # against accuracy chart, benchmarks/README.md; checkpoints by wall time (coupling.io.checkpoint.Policy)
@@ -19,14 +19,19 @@ QUICK_DEM_RATE = 3e-5
 PAPER = dict(mesh=[8, 16], particles=400, steps=100, strain_per_step=1e-3, dem_strain_rate=3e-5)
 
 
-def main(argv=None):
+def arguments(argv=None):
+    """The demo's options, validated (exits 2 naming a bad one)."""
     ap = options.add_common_options(argparse.ArgumentParser(description=__doc__), **QUICK)
     ap.set_defaults(dem_strain_rate=QUICK_DEM_RATE)
     argv = sys.argv[1:] if argv is None else argv
     options.add_paper_option(ap, PAPER, argv, "the original authors' scale (512 RVEs)")
     args = ap.parse_args(argv)
     options.validate(args)
-    run_biaxial_with_reference(args, "biaxial compression")
+    return args
+
+
+def main(argv=None):
+    run_biaxial_with_reference(arguments(argv), "biaxial compression")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,8 @@ import math
 import sys
 
 from coupling import options, run
-from coupling.scenes.cavity import CavitySpecimen, cavity_report
+from coupling.scenes.cavity import CavitySpecimen
+from coupling.comparisons.cavity import cavity_report
 
 QUICK = dict(mesh=[4, 3], particles=100, steps=20, strain=None, rtol=3e-2)
 QUICK_DEM_RATE = 3e-5  # the single-element study: as accurate as 1e-5, fewer DEM steps (README)

@@ -14,7 +14,8 @@ import argparse
 import sys
 
 from coupling import options, run
-from coupling.scenes.simple_shear import SimpleShearSpecimen, cyclic_report
+from coupling.scenes.simple_shear import SimpleShearSpecimen
+from coupling.comparisons.simple_shear import cyclic_report
 
 QUICK = dict(mesh=[3, 2], particles=100, steps=1000, strain=4e-3, rtol=1e-2)
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists

@@ -14,7 +14,8 @@ import sys
 from mpi4py import MPI
 
 from coupling import options, run
-from coupling.scenes.footing import FootingSpecimen, footing_report
+from coupling.scenes.footing import FootingSpecimen
+from coupling.comparisons.footing import footing_report
 from coupling.io.mesh_files import MeshError
 
 QUICK = dict(mesh=[1, 1], particles=100, steps=20, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise

@@ -19,7 +19,8 @@ import sys
 from mpi4py import MPI
 
 from coupling import options, run
-from coupling.scenes.retaining_wall import MODES, RetainingWallSpecimen, wall_report
+from coupling.scenes.retaining_wall import MODES, RetainingWallSpecimen
+from coupling.comparisons.retaining_wall import wall_report
 
 QUICK = dict(mesh=[8, 4], particles=100, steps=40, strain=None, rtol=3e-2)  # rtol: the small RVEs' stress noise
 # --paper's defaults, {option destination: value}: what it sets, and what its help lists
@@ -65,7 +66,7 @@ def main(argv=None):
         if comm.rank != 0 or args.no_reference:
             return
         from yade_rve.file_io import read_csv
-        from coupling.scenes.friction_angles import rve_friction_angles
+        from coupling.comparisons.friction_angles import rve_friction_angles
         phi_peak, phi_last = rve_friction_angles(args)
         result = wall_report(top, {m: read_csv(p) for m, p in runs.items()}, spec, phi_peak, phi_last)
         print(f"retaining wall: K at rest {result['K_at_rest']:.3f}; RVE friction angle {result['phi_peak_deg']:.1f} "

@@ -9,8 +9,8 @@ of 8 sphere RVEs against the triaxial test (lateral stresses held, free shears).
 import argparse
 
 from coupling import options
-from coupling.scenes.biaxial import run_biaxial_with_reference
-from coupling.scenes.triaxial import run_triaxial_with_reference
+from coupling.comparisons.biaxial import run_biaxial_with_reference
+from coupling.comparisons.triaxial import run_triaxial_with_reference
 
 PARTICLES = {2: 400, 3: 1000}  # 3D: the RVE size study (benchmarks/README.md)
 

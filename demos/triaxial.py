@@ -12,7 +12,7 @@ import argparse
 import sys
 
 from coupling import options
-from coupling.scenes.triaxial import run_triaxial_with_reference
+from coupling.comparisons.triaxial import run_triaxial_with_reference
 
 # 500 spheres: 5 % seed-to-seed q/p scatter (README)
 QUICK = dict(mesh=[2, 2, 4], particles=500, steps=20, strain=1e-3, rtol=1e-2)

@@ -17,7 +17,8 @@ import sys
 
 from coupling import options, run
 from coupling.porous import KOZENY_CARMAN_PREFACTOR, PoreFluid
-from coupling.scenes.undrained import SaturatedBiaxialSpecimen, against_undrained_reference
+from coupling.scenes.undrained import SaturatedBiaxialSpecimen
+from coupling.comparisons.undrained import against_undrained_reference
 
 QUICK = dict(mesh=[2, 4], particles=400, steps=40, strain=None, rtol=3e-3)  # rtol: the force residual stalls
 # near 1e-3 past 1.5 % strain here (the 400-disc RVEs' stress noise; the fluid residual is then below 1e-4)

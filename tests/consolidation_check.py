@@ -5,7 +5,9 @@ import sys
 
 from mpi4py import MPI
 
-from coupling.scenes.consolidation import Column, errors, run_column
+from coupling.scenes.consolidation import Column, run_column
+
+from coupling.comparisons.consolidation import errors
 
 
 def main(cells, dT):

@@ -47,7 +47,8 @@ def test_mesh_radii_area_element_type_and_tags():
 
 @pytest.mark.parametrize("element,qdegree", [(("S", 2), 2), (("CG", 2), 4)])
 def test_elastic_solver_reproduces_lame(element, qdegree):
-    from coupling.scenes.cavity import CavitySpecimen, lame_radial_displacement
+    from coupling.scenes.cavity import CavitySpecimen
+    from coupling.comparisons.cavity import lame_radial_displacement
     from coupling.farms.elastic import ElasticFarm
     from coupling.solver import MultiscaleSolver
     young, nu, u_c = 1e7, 0.3, 1e-4

@@ -268,7 +268,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
     of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero)."""
     log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3")
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
-    from coupling.scenes.biaxial import deviations
+    from coupling.comparisons.biaxial import deviations
     rms, dev_ev = deviations(ms, ref)
     assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)
     assert "q/p RMS deviation" in log and (tmp_path / "se" / "response.png").stat().st_size > 10000
@@ -497,7 +497,7 @@ def test_3d_single_element_matches_pure_dem(tmp_path, cache):
     """One brick of eight 1000-sphere RVEs between smooth platens against the pure-DEM triaxial test of the
     same RVE, to the peak (0.35 %) plus 1 % of axial strain: q/p RMS 1.7 %, volumetric strain 0.03 %
     (measured); floors 2 % and 0.1 %."""
-    from coupling.scenes.biaxial import deviations
+    from coupling.comparisons.biaxial import deviations
     out = tmp_path / "se3"
     log = demo("single_element.py", out, "--dim", 3, "--steps", 13, "--strain-per-step", 1e-3, "--no-micro")
     assert "1 x 1 x 1 elements, 1000-sphere RVEs" in log

@@ -63,7 +63,7 @@ def test_single_element_stress_controlled_cyclic_agrees_with_pure_dem(tmp_path, 
     vertical-strain range.  (Measured: shear stress RMS 3.2 % against 3.6 % between the pure-DEM runs; vertical
     strain RMS 6e-5 against 2.5e-4, range 1.6e-3.  The top held instead, 7.9e-4 off.  The normal stress is not
     compared: the FEM's is the pressure at convergence, the reference's its servo's.)"""
-    from coupling.scenes.simple_shear import cyclic_deviations, path_length
+    from coupling.comparisons.simple_shear import cyclic_deviations, path_length
     from coupling.rve_files import prepared_rve
     out = tmp_path / "se"
     run_py(DEMO, "--out", out, "--single-element", "--amplitude", 2e4, "--cycles", 1, "--strain-per-step", 2e-3,

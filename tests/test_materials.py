@@ -101,7 +101,7 @@ def test_rolling_resistance_single_element_matches_pure_dem(tmp_path, cache):
                                     "rolling_friction": 0.3}))
     run_py(ROOT / "demos" / "single_element.py", "--out", tmp_path / "se", "--steps", 30, "--strain-per-step", 1e-3,
            "--material", material, "--no-micro")
-    from coupling.scenes.biaxial import deviations
+    from coupling.comparisons.biaxial import deviations
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
     rms, dev_ev = deviations(ms, ref)
     assert rms < 0.02 and dev_ev < 0.001, (rms, dev_ev)

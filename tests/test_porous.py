@@ -78,7 +78,7 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
     1.0 %)."""
     ms = single_element(tmp_path / "u", 30, "--no-micro")
     ref = read_csv(tmp_path / "u" / "reference.csv")
-    from coupling.scenes.undrained import undrained_deviations
+    from coupling.comparisons.undrained import undrained_deviations
     dq, dp, du = undrained_deviations(ms, ref)
     assert dq < 0.03 and dp < 0.03 and du < 0.03, (dq, dp, du)
     assert ms["excess_pore_pressure"].max() > 2e4 and ms["excess_pore_pressure"][-1] < 0  # contracts, dilates

@@ -6,7 +6,8 @@ import subprocess
 import pytest
 
 from conftest import PY, ROOT, ENV, run_py
-from coupling.scenes.retaining_wall import graded_rows, rankine
+from coupling.scenes.retaining_wall import graded_rows
+from coupling.comparisons.retaining_wall import rankine
 from yade_rve.file_io import read_csv
 
 

@@ -91,8 +91,8 @@ def test_the_package_installs_into_a_venv_with_the_system_packages(tmp_path):
     p = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-build-isolation", "--no-index", "-e",
                         str(src)], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stdout + p.stderr
-    code = ("import coupling.api, coupling.scenes.biaxial, coupling.farms.persistent, coupling.io.checkpoint, "
-            "yade_rve.rve; print(coupling.api.__file__)")
+    code = ("import coupling.api, coupling.scenes.biaxial, coupling.comparisons.biaxial, coupling.farms.persistent, "
+            "coupling.io.checkpoint, yade_rve.rve; print(coupling.api.__file__)")
     p = subprocess.run([str(venv / "bin" / "python"), "-c", code], capture_output=True, text=True, env=env,
                        cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr

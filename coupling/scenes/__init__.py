@@ -1,2 +1,2 @@
-"""The scenes: the specimens of the demos (mesh, boundaries, conditions, response, load control), each with its
-comparison against pure DEM or a closed form and its plot."""
+"""The scenes: the specimens of the demos (mesh, boundaries, conditions, response, load control).  What each is
+compared with, and its plot, is in :mod:`coupling.comparisons`."""

@@ -103,10 +103,3 @@ def run_column(column, cells, dt, times, comm=None, log=None):
                     out[tw] = None
     solver.close()
     return out, history
-
-
-def errors(column, results):
-    """{t: (max |p - exact| / p0, |settlement - exact| / exact)} of :func:`run_column`'s results."""
-    return {t: (float(np.max(np.abs(p - column.pressure(d, t))) / column.p0),
-                float(abs(s - column.settlement(t)) / column.settlement(t)))
-            for t, (d, p, s) in results.items()}

@@ -99,15 +99,3 @@ class TriaxialSpecimen(Specimen):
         return dict(axial_strain=h / self.height - 1, lateral_strain=0.5 * (w / self.width + d / self.depth) - 1,
                     volumetric_strain=solver.area() / (self.width * self.depth * self.height) - 1,
                     sxx=sxx, syy=syy, szz=szz, p=float(p[0]), q=float(q[0]))
-
-
-def run_triaxial_with_reference(args, title, rough):
-    """The 3D demos' shared steps: run the triaxial specimen of ``args``, then (smooth platens, unless
-    ``--no-reference``) compare with the pure-DEM triaxial test of the same RVE."""
-    from coupling.scenes.biaxial import against_reference
-    from coupling.run import run
-    element = {"H8": ("CG", 1), "H20": ("S", 2)}[getattr(args, "element", "H8")]
-    spec = TriaxialSpecimen(nx=args.mesh[0], ny=args.mesh[1], nz=args.mesh[2], pressure=args.pressure,
-                            strain_per_step=args.strain_per_step, rough=rough, element=element)
-    return run(spec, args, title,
-               alongside=None if args.no_reference else lambda: against_reference(args, title=title, test="triaxial"))
