@@ -8,7 +8,7 @@ any later problem: 3D, u-p) through one load step.  The system provides:
 * ``residual() -> float``: assemble the residual of the current increment, its norm relative to the
   force scale;
 * ``solve_correction() -> Vec``: the Newton correction for the current residual (raw, before relaxation), or
-  a tuple of Vecs, one per field of a coupled problem (each relaxed by its own Aitken factor, :func:`aitken`);
+  a tuple of Vecs, one per field of a coupled problem (relaxed together by one Aitken factor, :func:`aitken`);
 * ``correction_size(omega, fraction) -> float``: the size omega x the current correction would have once
   added, relative to the load step's increment (nothing changed);
 * ``apply_correction(omega, fraction) -> float``: add omega x the correction; its ``correction_size``;
@@ -139,18 +139,24 @@ def _aitken_factor(omega, prev, raw):
 
 def aitken(omega, prev, raw):
     """Irons-Tuck (Aitken) factor for the raw correction ``raw`` (a PETSc Vec copy, or a tuple of them, one per
-    field of a coupled problem, each relaxed by its own factor), from the previous one.
+    field of a coupled problem), from the previous one.
 
     The elastic (Eq. 5) tangent over-estimates the stiffness of a yielding RVE, so plain iterations converge
-    linearly; the factor extrapolates that linear convergence.  Clipped to [0.2, 5] against noisy RVEs.
-    Per field, because the fields' units differ (m, Pa): a block vector's factor would be the largest field's.
-    Returns (omega, raw) for the next call (omega a tuple where raw is); the first call (``prev`` None) keeps
-    ``omega``, the (sub)step's first relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
-    if isinstance(raw, tuple):  # (a carried first relaxation is the displacement's; the others start at 1)
-        omegas = omega if isinstance(omega, tuple) else (float(omega),) + (1.0,) * (len(raw) - 1)
+    linearly; the factor extrapolates that linear convergence.  Clipped to [0.2, 5] against noisy RVEs.  A
+    coupled problem's fields (u-p: displacement and pore pressure) get one factor, from the dot products over
+    all of them, so that the relaxed correction keeps the coupled Newton direction (relaxing each field by its
+    own factor breaks the undrained constraint between them: the undrained quick default then needed five
+    times the evaluations, benchmarks/README.md).  Returns (omega, raw) for the next call (omega a tuple of
+    equal factors where raw is a tuple); the first call (``prev`` None) keeps ``omega``, the (sub)step's first
+    relaxation (1 unless carried: NewtonLoop.first_relaxation)."""
+    if isinstance(raw, tuple):
+        first = _first(omega)
         if prev is None:
-            return omegas, raw
-        return tuple(_aitken_factor(o, p, r) for o, p, r in zip(omegas, prev, raw)), raw
+            return (first,) * len(raw), raw
+        diffs = [r - p for p, r in zip(prev, raw)]
+        num = sum(p.dot(d) for p, d in zip(prev, diffs))
+        den = sum(d.dot(d) for d in diffs)
+        return (1.0 if den == 0 else float(np.clip(-first * num / den, *AITKEN_CLIP)),) * len(raw), raw
     if prev is None:
         return omega, raw
     return _aitken_factor(omega, prev, raw), raw

@@ -182,8 +182,8 @@ class PoroSolver(MultiscaleSolver):
         return max(self.residuals)
 
     def solve_correction(self):
-        """The Newton correction of (du, dp); returned per field (copies of ddu's and ddp's vectors), so that the
-        Newton loop relaxes each by its own Aitken factor (coupling.newton.aitken)."""
+        """The Newton correction of (du, dp); returned per field (copies of ddu's and ddp's vectors); the Newton
+        loop relaxes both by one Aitken factor from them (coupling.newton.aitken)."""
         self.A.zeroEntries()
         fem.petsc.assemble_matrix_block(self.A, self.a_block, bcs=self._bcs())
         self.A.assemble()

@@ -426,28 +426,39 @@ def test_an_exception_on_one_rank_ends_the_job(tmp_path):
     assert "rank 0 started" not in p.stdout
 
 
-@pytest.mark.slow
-def test_two_ranks_give_the_serial_response(tmp_path, cache):
-    runs = []
-    for n in (1, 2):
-        demo("biaxial.py", tmp_path / f"r{n}", "--mesh", "2", "2", "--particles", "60", "--steps", "2",
-             "--no-reference", "--checkpoint-every", "2", mpi=n)
-        runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
-    a, b = runs
-    assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 16  # each once
-    # fields.xdmf written from 2 ranks: the same mesh and fields as the serial file
-    (f1, _), (f2, _) = (fields_as_read(tmp_path / f"r{n}" / "fields.xdmf") for n in (1, 2))
+def same_response(a, b):
+    """Every response column of runs on different rank counts to 1e-8 (residual and correction, ratios of the
+    norms of nearly cancelling vectors: 1e-6); the wall time not compared."""
+    assert set(a) == set(b)
+    for col in a:
+        if col != "wall_seconds":
+            tol = 1e-6 if col in ("residual", "correction") else 1e-8
+            assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12, equal_nan=True), col
+
+
+def same_fields(serial, parallel, cell_type=None):
+    """Two fields.xdmf files: the same mesh, steps and fields (1e-8)."""
+    (f1, _), (f2, _) = fields_as_read(serial), fields_as_read(parallel)
     assert np.array_equal(f1["points"], f2["points"]) and len(f1["steps"]) == len(f2["steps"]) == 3
+    assert cell_type is None or f1["cell_type"] == f2["cell_type"] == cell_type
     for (t1, p1, c1), (t2, p2, c2) in zip(f1["steps"], f2["steps"]):
         assert t1 == t2 and np.allclose(p1["displacement"], p2["displacement"], rtol=1e-8, atol=1e-15)
         for name in c1:
             assert np.allclose(c1[name][0], c2[name][0], rtol=1e-8, atol=1e-12), name
-    for col in a:
-        if col in ("wall_seconds",):
-            continue
-        # residual and correction are ratios of norms of nearly cancelling vectors: 1e-6
-        tol = 1e-6 if col in ("residual", "correction") else 1e-8
-        assert np.allclose(a[col], b[col], rtol=tol, atol=1e-12, equal_nan=True), col
+
+
+@pytest.mark.slow
+def test_two_and_four_ranks_give_the_serial_response(tmp_path, cache):
+    """The biaxial specimen of 2 x 2 elements on 1, 2 and 4 MPI ranks (4: one element each, oversubscribed):
+    the serial response through two steps, each RVE's state checkpointed once, one fields.xdmf."""
+    for n in (1, 2, 4):
+        demo("biaxial.py", tmp_path / f"r{n}", "--mesh", "2", "2", "--particles", "60", "--steps", "2",
+             "--no-reference", "--checkpoint-every", "2", mpi=n)
+    serial = read_csv(tmp_path / "r1" / "response.csv")
+    for n in (2, 4):
+        assert len(os.listdir(tmp_path / f"r{n}" / "checkpoints" / "step_00002" / "states")) == 16, n
+        same_fields(tmp_path / "r1" / "fields.xdmf", tmp_path / f"r{n}" / "fields.xdmf")
+        same_response(serial, read_csv(tmp_path / f"r{n}" / "response.csv"))
 
 
 @pytest.mark.slow
@@ -524,24 +535,17 @@ def test_3d_bad_inputs_exit_2_before_any_yade_process(tmp_path, cache):
 
 
 @pytest.mark.slow
-def test_two_ranks_give_the_serial_3d_response(tmp_path, cache):
-    """The rough-ended triaxial test on 2 x 2 x 2 bricks (64 sphere RVEs) partitioned over 2 MPI ranks: the
-    serial response through the first two steps and one hexahedral fields.xdmf with the serial fields."""
-    runs = []
-    for n in (1, 2):
+def test_two_and_four_ranks_give_the_serial_3d_response(tmp_path, cache):
+    """The rough-ended triaxial test on 2 x 2 x 2 bricks (64 sphere RVEs) on 1, 2 and 4 MPI ranks (4:
+    oversubscribed): the serial response through two steps and one hexahedral fields.xdmf."""
+    for n in (1, 2, 4):
         demo("triaxial.py", tmp_path / f"r{n}", "--mesh", 2, 2, 2, "--particles", 100, "--steps", 2, "--no-micro",
-             "--checkpoint-every", 2, mpi=n)
-        runs.append(read_csv(tmp_path / f"r{n}" / "response.csv"))
-    assert len(os.listdir(tmp_path / "r2" / "checkpoints" / "step_00002" / "states")) == 64  # each once
-    (f1, _), (f2, _) = (fields_as_read(tmp_path / f"r{n}" / "fields.xdmf") for n in (1, 2))
-    assert f1["cell_type"] == f2["cell_type"] == "hexahedron" and np.array_equal(f1["points"], f2["points"])
-    for (t1, p1, c1), (t2, p2, c2) in zip(f1["steps"], f2["steps"]):
-        assert t1 == t2 and np.allclose(p1["displacement"], p2["displacement"], rtol=1e-8, atol=1e-15)
-        for name in c1:
-            assert np.allclose(c1[name][0], c2[name][0], rtol=1e-8, atol=1e-12), name
-    a, b = runs
-    for col in ("axial_strain", "volumetric_strain", "szz", "p", "q", "iterations", "void_ratio", "coordination"):
-        assert np.allclose(a[col], b[col], rtol=1e-8, atol=1e-12), col
+             "--no-render", "--checkpoint-every", 2, mpi=n)
+    serial = read_csv(tmp_path / "r1" / "response.csv")
+    for n in (2, 4):
+        assert len(os.listdir(tmp_path / f"r{n}" / "checkpoints" / "step_00002" / "states")) == 64, n
+        same_fields(tmp_path / "r1" / "fields.xdmf", tmp_path / f"r{n}" / "fields.xdmf", "hexahedron")
+        same_response(serial, read_csv(tmp_path / f"r{n}" / "response.csv"))
 
 
 # -- heterogeneous RVE fields ------------------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """Newton acceptance (coupling.newton): a residual floor is a stall, never a rise; the displacement is judged by
-the correction the tangent says is left; coupled fields are relaxed each by its own factor; a cut u-p step
+the correction the tangent says is left; coupled fields are relaxed by one factor; a cut u-p step
 integrates its own share of time."""
 import json
 
@@ -119,25 +119,20 @@ def test_the_displacement_is_judged_by_the_raw_correction_unless_aitken_extrapol
         assert error < utol, (noise, error)
 
 
-def test_coupled_fields_are_relaxed_each_by_its_own_factor():
-    """Two independent fields of scales 1 and 1e6 (m and Pa), the first's tangent 2 x too stiff, the second's
-    2 x too soft: relaxed per field, the pair converges in as many evaluations as each field alone (Aitken
-    finds each field's factor, 2 and 1/2); a block vector's factor is the large field's, 1/2, and the first
-    field then converges only linearly."""
+def test_coupled_fields_share_one_factor_from_all_their_components():
+    """A coupled problem's corrections (a tuple of fields) get one Aitken factor, the one of the block vector
+    they make: the relaxed correction keeps the coupled Newton direction (the undrained run's check:
+    tests/test_porous.py).  Two fields whose tangents are both 2 x too stiff converge as one field does."""
     from coupling.newton import aitken
-    alone = _Linear(stiff=(2.0,), scales=(1.0,))
-    n_alone = _loop(alone, rtol=1e-10, utol=1e-10).step().iterations
-    pair = _Linear(stiff=(2.0, 0.5), scales=(1.0, 1e6))
-    n_pair = _loop(pair, rtol=1e-10, utol=1e-10).step().iterations
-    assert n_pair == n_alone <= 3, (n_pair, n_alone)
+    prev, raw = (np.array([1.0, 0.0]), np.array([3e3, 1e3])), (np.array([0.5, 0.1]), np.array([-1e3, 2e3]))
+    omega, _ = aitken((1.0, 1.0), prev, raw)
+    block = aitken(1.0, np.concatenate(prev), np.concatenate(raw))[0]
+    assert omega[0] == omega[1] and abs(omega[0] - block) < 1e-12 and 0.2 < block < 5.0
+    alone = _loop(_Linear(stiff=(2.0,), scales=(1.0,)), rtol=1e-10, utol=1e-10).step().iterations
+    pair = _Linear(stiff=(2.0, 2.0), scales=(1.0, 1e6))
+    assert _loop(pair, rtol=1e-10, utol=1e-10).step().iterations == alone <= 3
     for d, e in zip(pair.du, pair.exact()):
         assert np.allclose(d, e, rtol=1e-9)
-    block = _Linear(stiff=(2.0, 0.5), scales=(1.0, 1e6), fields=False)
-    assert _loop(block, rtol=1e-10, utol=1e-10, max_iter=60).step().iterations > 2 * n_alone
-    # the factors themselves: per field, each what that field alone gives
-    prev, raw = (np.array([1.0, 0.0]), np.array([1e6, 0.0])), (np.array([0.5, 0.0]), np.array([-1e6, 0.0]))
-    omega, _ = aitken((1.0, 1.0), prev, raw)
-    assert omega == (aitken(1.0, prev[0], raw[0])[0], aitken(1.0, prev[1], raw[1])[0]) == (2.0, 0.5)
 
 
 def test_a_cut_u_p_step_integrates_its_own_share_of_time():

@@ -87,6 +87,20 @@ def test_undrained_single_element_matches_pure_dem(tmp_path, cache):
 
 
 @pytest.mark.slow
+def test_undrained_steps_converge_along_the_coupled_newton_direction(tmp_path, cache):
+    """The quick default's 2 x 4 specimen of 100-disc RVEs, its first six steps: each converges in at most 4
+    RVE evaluations, none cut (measured 3, 2, 2, 2, 2, 2).  Displacement and pore pressure are relaxed by one
+    Aitken factor; relaxed each by its own, the corrections leave the undrained constraint and the same steps
+    took 5, 2, 2, 8, 2 and 36 evaluations with 2 cuts (the whole quick default: 825 evaluations, 23 cuts, q 4.9 %
+    RMS from pure DEM, against 154, 1 and 2.0 %)."""
+    out = tmp_path / "u"
+    run_py(ROOT / "demos" / "undrained_biaxial.py", "--out", out, "--steps", 6, "--no-reference", "--no-micro",
+           timeout=600)
+    r = read_csv(out / "response.csv")
+    assert len(r["step"]) == 7 and r["iterations"][1:].max() <= 4 and r["cuts"].sum() == 0, (r["iterations"], r["cuts"])
+
+
+@pytest.mark.slow
 def test_drained_limit_gives_the_drained_response(tmp_path, cache):
     """Drained at the top, Kozeny-Carman permeability, 1 s per step (the consolidation time of the 0.1 m
     element is milliseconds): the excess pore pressure stays below 1 % of the initial pore pressure and q/p' is
