@@ -18,10 +18,12 @@ OPTS = ["--mesh", "2", "2", "--particles", "60", "--steps", "8", "--no-reference
 
 def slurm_env(tasks, cpus=1):
     """What sbatch puts in a job's environment (one node of ``tasks`` tasks of ``cpus`` CPUs), the MPI launcher
-    oversubscribing this machine's cores, and checkpoints by wall time every 0.3 s."""
+    oversubscribing this machine's cores, and a checkpoint every 2 steps (by wall time, the first would come
+    after 20 x its estimated cost, about a minute: after this short run's end; the policy's own test:
+    test_coupling.py::test_checkpoint_policy_keeps_unscheduled_checkpoints_within_its_budget)."""
     return dict(ENV, SLURM_JOB_NAME="femxdem", SLURM_NTASKS=str(tasks), SLURM_NTASKS_PER_NODE=f"{tasks}(x1)",
                 SLURM_CPUS_PER_TASK=str(cpus), SLURM_SUBMIT_DIR=str(ROOT), MPIRUN="mpirun --oversubscribe",
-                CHECKPOINT_MINUTES="0.005")
+                CHECKPOINT_EVERY="2")
 
 
 def job(out, env, timeout=900):
@@ -37,7 +39,7 @@ def completed_steps(out):
 @pytest.mark.slow
 def test_a_time_limited_two_rank_job_resumes_to_the_same_response(tmp_path, cache):
     """The job script on 2 tasks: a first job killed as SLURM kills one at its time limit (SIGTERM to the
-    whole job, SIGKILL 2 s later) once a checkpoint by wall time is complete but before the run's end; the
+    whole job, SIGKILL 2 s later) once a checkpoint is complete but before the run's end; the
     same submission again resumes from its last complete checkpoint, and the response is the uninterrupted
     2-rank job's to 1e-8 (residual and correction, ratios of nearly cancelling norms: 1e-6); a submission
     after the end does nothing."""
