@@ -172,8 +172,13 @@ class Measures:
             cells = np.unique(np.concatenate([f2c.links(f) for f in facets])) if len(facets) else []
             along.x.array[cells] = 1.0
             along.x.scatter_forward()
-            v = ufl.TestFunction(self.V)
-            cached[(where, component)] = fem.form(ufl.replace(self.forms.residual_ufl, {v: along * v}))
+            # the residual's own test function (one made here may not be the key ufl.replace matches: the form
+            # then came back unweighted, the whole reaction)
+            v, = self.forms.residual_ufl.arguments()
+            weighted = ufl.replace(self.forms.residual_ufl, {v: along * v})
+            if along not in weighted.coefficients():
+                raise RuntimeError(f"the traction form of boundary {where!r} lost its cell weight")
+            cached[(where, component)] = fem.form(weighted)
         return self.configuration.virtual_work(cached[(where, component)], self._push(where, component))
 
     def boundary_mean(self, where, component):

@@ -15,6 +15,12 @@ Usage: elastic_check.py CHECK [FAMILY DEGREE QDEGREE]  (default CG 1 2: Q1 with 
   against the closed form W H (1 + a / 6);
 * ``cuts``: one step of 60 % compression, whose first iterate (max|dH| = 0.6) must fail and cut the step:
   the accumulated deviatoric strain against the sum over the two sub-steps;
+* ``traction``: the retaining wall's mesh with nine-node (Lagrange) displacements under the elastic double's
+  uniform pre-stress -p I, before any step: the x-force of the backfill on the wall (Measures.boundary_traction,
+  the residual of the cells along the wall on its dofs) is the closed form p x the wall's length, while the
+  whole reaction on the wall's dofs also holds the base cell's share at the foot (p x a sixth of its facet
+  there; the demo's eight-node serendipity vertices take no share of a uniform traction: Basix's edge dofs are
+  moments);
 * ``undrained``: 3 steps of the saturated biaxial specimen (u-p solver, eight-node quadrilaterals, Q1 pore
   pressure, impermeable all round) on a 2 x 3 mesh: lateral strain, pore pressure (area mean and every
   pressure dof) and every Gauss point's effective stress against the undrained closed form of the
@@ -249,7 +255,23 @@ def follow():
     return out
 
 
-result = {"follow": follow, "biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial,
+def traction():
+    from coupling.scenes.retaining_wall import RetainingWallSpecimen, graded_rows
+    p = 2e4
+    spec = RetainingWallSpecimen(nx=4, ny=2)
+    rows = graded_rows(np.linspace(0, spec.height, spec.ny + 1), spec.height, spec.base_height, spec.ny)
+    foot = int(np.argmin(np.abs(rows - spec.base_height)))  # the row at the wall's foot
+    solver = MultiscaleSolver(spec.mesh(comm), spec.boundaries(), lambda gps: ElasticFarm(gps, E, NU, (-p, -p, 0.0)),
+                              spec.dirichlet(), spec.loads(), element=("CG", 2), qdegree=3,
+                              options=TIGHT, log=lambda *a, **k: None)
+    out = dict(traction=solver.boundary_traction("wall", 0), reaction=solver.boundary_reaction("wall", 0),
+               exact=-p * solver.boundary_length("wall"), length=solver.boundary_length("wall"),
+               base_facet=float(rows[foot] - rows[foot - 1]))
+    solver.close()
+    return out
+
+
+result = {"follow": follow, "traction": traction, "biaxial": biaxial, "rotation": rotation, "cuts": cuts, "triaxial": triaxial,
           "undrained": undrained}[check]()
 if comm.rank == 0:
     print("RESULT " + json.dumps(result))

@@ -19,6 +19,18 @@ def test_rankine_and_graded_rows():
     assert np.allclose(y, [0, 0.03, 0.03 + 0.17 / 3, 0.03 + 0.34 / 3, 0.2])
 
 
+def test_the_backfills_force_on_the_wall_is_its_traction_alone():
+    """Under a uniform stress -p I (the elastic double's pre-stress, the retaining wall's mesh, nine-node
+    displacements) the backfill's x-force on the wall is p x its length (closed form, to 1e-9), and the whole
+    reaction on the wall's dofs is p x (its length + a sixth of the base's facet below the foot: that cell
+    pulls on the foot's node too).  The earth pressure was the whole reaction
+    once, K then a third of Rankine's (benchmarks/README.md)."""
+    from test_coupling import elastic
+    r = elastic("traction")
+    assert abs(r["traction"] - r["exact"]) < 1e-9 * abs(r["exact"]), r
+    assert abs(r["reaction"] - r["exact"] * (1 + r["base_facet"] / 6 / r["length"])) < 1e-9 * abs(r["exact"]), r
+
+
 def test_small_wall_active_and_passive_against_rankine(tmp_path, cache):
     """4 x 2 elements of 100-disc RVEs at a 20 kPa surcharge, the wall moved 1 mm (0.6 % of its height) each
     way: active K falls to Rankine's K_a and passive K rises towards K_p, both bracketed by the coefficients of
