@@ -8,11 +8,16 @@ test of the same RVE at the same DEM rate (the demo's reference).  At every 0.5 
 ensemble's mean and standard error of q/p and of the volumetric strain; the check is that the multiscale
 mean lies within the pure-DEM mean +- 2 standard errors (of the pure-DEM ensemble) everywhere.
 
-Usage: scripts/py benchmarks/ensemble.py [--seeds 5] [--plot-only]
+``--dim 3``: the same for the 3D single element (one brick of eight 1000-sphere RVEs, against the pure-DEM
+triaxial test) to 5 % in 50 steps; it also records each run's RVE evaluations and DEM work per load step
+(timing.json) and, past the peak, the relative differences of the ensembles' mean and standard deviation of q/p.
+
+Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--seeds 5] [--plot-only]
 Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed) and
-ensemble.png.  Not a timed test.
+ensemble.png (``--dim 3``: ensemble_3d.csv, ensemble_3d_runs.csv, ensemble_3d.png).  Not a timed test.
 """
 import argparse
+import json
 import os
 import tempfile
 
@@ -20,23 +25,32 @@ import numpy as np
 
 from runner import PY, RESULTS, ROOT, read_rows, write_rows
 
+STRAIN = {2: 0.10, 3: 0.05}  # the last axial strain (compression) of each dimension's runs
+PARTICLES = {2: 400, 3: 1000}
 LEVELS = np.round(np.arange(0.005, 0.1001, 0.005), 4)
 
 
-def at_levels(data, column):
-    """``column`` of a response (multiscale or reference) interpolated at the axial strains LEVELS."""
+def levels(dim):
+    return LEVELS[LEVELS <= STRAIN[dim] + 1e-9]
+
+
+def at_levels(data, column, dim=2):
+    """``column`` of a response (multiscale or reference) interpolated at the axial strains levels(dim)."""
     ea = -np.asarray(data["axial_strain"])
     order = np.argsort(ea)
-    return np.interp(LEVELS, ea[order], np.asarray(column)[order], right=np.nan)
+    return np.interp(levels(dim), ea[order], np.asarray(column)[order], right=np.nan)
 
 
-def run_seed(seed, work):
-    """(multiscale, pure DEM) curves {qp, ev} at LEVELS and the wall seconds for one packing seed."""
+def run_seed(seed, work, dim=2):
+    """(multiscale, pure DEM) curves {qp, ev} at levels(dim), the wall seconds and timing.json for one packing
+    seed."""
     import subprocess
     from yade_rve.file_io import read_csv
     out = os.path.join(work, f"seed{seed}")
+    steps = int(round(STRAIN[dim] / 1e-3))
     cmd = [PY, os.path.join(ROOT, "demos", "single_element.py"), "--out", out, "--overwrite", "--seed", str(seed),
-           "--steps", "100", "--strain-per-step", "1e-3", "--no-micro", "--checkpoint-every", "0"]
+           "--dim", str(dim), "--steps", str(steps), "--strain-per-step", "1e-3", "--no-micro",
+           "--checkpoint-every", "0"]
     print("running", " ".join(cmd[2:]), flush=True)
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if p.returncode != 0:
@@ -44,15 +58,18 @@ def run_seed(seed, work):
     curves = {}
     for name in ("response", "reference"):
         d = read_csv(os.path.join(out, name + ".csv"))
-        curves[name] = dict(qp=at_levels(d, d["q"] / d["p"]), ev=at_levels(d, d["volumetric_strain"]))
+        curves[name] = dict(qp=at_levels(d, d["q"] / d["p"], dim), ev=at_levels(d, d["volumetric_strain"], dim))
     wall = float(read_csv(os.path.join(out, "response.csv"))["wall_seconds"].sum())
-    return curves["response"], curves["reference"], wall
+    with open(os.path.join(out, "timing.json")) as f:
+        timing = json.load(f)
+    return curves["response"], curves["reference"], wall, timing
 
 
-def summarise(runs):
-    """One row per strain level: ensemble means, standard errors and the check."""
+def summarise(runs, dim=2):
+    """One row per strain level: ensemble means, standard errors and standard deviations, the check, and the
+    multiscale ensemble's mean and standard deviation of q/p relative to the pure-DEM ones (% of its mean)."""
     rows = []
-    for i, level in enumerate(LEVELS):
+    for i, level in enumerate(levels(dim)):
         row = dict(axial_strain=float(level))
         for q in ("qp", "ev"):
             ms = np.array([r[f"ms_{q}"][i] for r in runs])
@@ -61,12 +78,15 @@ def summarise(runs):
             se_dem = dem.std(ddof=1) / np.sqrt(n)
             row.update({f"{q}_multiscale_mean": ms.mean(), f"{q}_multiscale_se": ms.std(ddof=1) / np.sqrt(n),
                         f"{q}_dem_mean": dem.mean(), f"{q}_dem_se": se_dem,
+                        f"{q}_multiscale_sd": ms.std(ddof=1), f"{q}_dem_sd": dem.std(ddof=1),
                         f"{q}_inside_2se": int(abs(ms.mean() - dem.mean()) <= 2 * se_dem)})
+        row["qp_mean_difference_pct"] = 100 * (row["qp_multiscale_mean"] / row["qp_dem_mean"] - 1)
+        row["qp_sd_difference_pct"] = 100 * (row["qp_multiscale_sd"] - row["qp_dem_sd"]) / row["qp_dem_mean"]
         rows.append(row)
     return rows
 
 
-def plot(rows, path):
+def plot(rows, path, dim=2):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -85,31 +105,38 @@ def plot(rows, path):
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     n = int(rows[0].get("seeds", 0)) or ""
-    fig.suptitle(f"{n} packings of 400 discs: single element vs pure DEM (ensembles)")
+    kind = "discs" if dim == 2 else "spheres"
+    fig.suptitle(f"{n} packings of {PARTICLES[dim]} {kind}: single element vs pure DEM (ensembles)")
     save_figure(fig, path)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--dim", type=int, choices=[2, 3], default=2)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--plot-only", action="store_true")
     args = ap.parse_args()
+    name = "ensemble" if args.dim == 2 else "ensemble_3d"
     if not args.plot_only:
         runs, per_seed = [], []
         with tempfile.TemporaryDirectory() as work:
             for seed in range(1, args.seeds + 1):
-                ms, dem, wall = run_seed(seed, work)
+                ms, dem, wall, timing = run_seed(seed, work, args.dim)
                 runs.append(dict(ms_qp=ms["qp"], ms_ev=ms["ev"], dem_qp=dem["qp"], dem_ev=dem["ev"]))
-                for i, level in enumerate(LEVELS):
+                work_per_step = dict(evaluations_per_step=timing["iterations"] / timing["steps"],
+                                     dem_work_per_step=timing["dem_work_mean"], cut_steps=timing["cut_steps"])
+                print(f"seed {seed}: {work_per_step['evaluations_per_step']:.2f} RVE evaluations and DEM work "
+                      f"{work_per_step['dem_work_per_step']:.2f} per load step", flush=True)
+                for i, level in enumerate(levels(args.dim)):
                     per_seed.append(dict(seed=seed, axial_strain=float(level), qp_multiscale=ms["qp"][i],
                                          qp_dem=dem["qp"][i], ev_multiscale=ms["ev"][i], ev_dem=dem["ev"][i],
-                                         multiscale_wall_seconds=wall))
-        rows = summarise(runs)
+                                         multiscale_wall_seconds=wall, **work_per_step))
+        rows = summarise(runs, args.dim)
         for r in rows:
             r["seeds"] = args.seeds
-        write_rows("ensemble.csv", rows)
-        write_rows("ensemble_runs.csv", per_seed)
-    rows = read_rows("ensemble.csv")
+        write_rows(f"{name}.csv", rows)
+        write_rows(f"{name}_runs.csv", per_seed)
+    rows = read_rows(f"{name}.csv")
     for r in rows:
         print(f"{100 * r['axial_strain']:4.1f} %: q/p {r['qp_multiscale_mean']:.4f} vs {r['qp_dem_mean']:.4f} "
               f"+- {2 * r['qp_dem_se']:.4f} ({'in' if r['qp_inside_2se'] else 'OUT'}); ev "
@@ -117,7 +144,11 @@ def main():
               f"({'in' if r['ev_inside_2se'] else 'OUT'})")
     print(f"inside 2 SE: q/p at {sum(int(r['qp_inside_2se']) for r in rows)}/{len(rows)} levels, "
           f"volumetric at {sum(int(r['ev_inside_2se']) for r in rows)}/{len(rows)}")
-    plot(rows, os.path.join(RESULTS, "ensemble.png"))
+    if "qp_mean_difference_pct" in rows[0]:
+        print("q/p, multiscale against pure DEM: mean " + ", ".join(
+            f"{100 * r['axial_strain']:.1f} %: {r['qp_mean_difference_pct']:+.1f}" for r in rows) + " (%); standard "
+            "deviation " + ", ".join(f"{r['qp_sd_difference_pct']:+.1f}" for r in rows) + " (% of the mean)")
+    plot(rows, os.path.join(RESULTS, f"{name}.png"), args.dim)
 
 
 if __name__ == "__main__":

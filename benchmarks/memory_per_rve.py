@@ -1,0 +1,85 @@
+"""The marginal peak memory per RVE of a whole run: the slope of its peak memory between two mesh sizes.
+
+For each case, the whole command a user runs (``scripts/py demos/<demo>.py`` with its defaults: the fork
+trials, the checkpoint of the last step, the micro output and its pictures), for one load step and without
+the pure-DEM reference (one RVE, run after the multiscale run), on two meshes.  How it samples: every 0.1 s, the
+proportional set size (Pss of /proc/PID/smaps_rollup: shared pages divided among the processes sharing them,
+so the copy-on-write forks count only what they copied) of every process in the command's process tree
+(the rank, its YADE workers, their fork trials, their renderers), summed; the peak of that sum over the run.
+The slope between the two meshes, (peak_b - peak_a) / (RVEs_b - RVEs_a), is the memory each further RVE
+costs, trials included; the intercept is what the run needs besides its RVEs (Python, dolfinx, YADE's
+imports in each worker).  A first run of the smaller mesh prepares the RVE (cached) and compiles the forms,
+outside the measurement.
+
+Writes benchmarks/results/memory_per_rve.csv (one row per run) and memory_per_rve_summary.csv (per case:
+slope and intercept).
+
+Usage: scripts/py benchmarks/memory_per_rve.py [CASE ...]   (cases: triaxial_1000, biaxial_400; about 10 min
+       for both on 2 cores, 6 GB at most)
+"""
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from coupling.farms.trial_memory import rollup_mb
+from coupling.farms.workers import process_tree
+from runner import PY, ROOT, write_rows
+
+# case: (demo, options, the two meshes (their RVE counts))
+CASES = {
+    "triaxial_1000": ("triaxial", ["--particles", "1000", "--steps", "1"],
+                      ((["--mesh", "2", "2", "2"], 64), (["--mesh", "4", "4", "4"], 512))),
+    "biaxial_400": ("biaxial", ["--particles", "400", "--steps", "1"],
+                    ((["--mesh", "2", "4"], 32), (["--mesh", "8", "16"], 512))),
+}
+SAMPLE_SECONDS = 0.1
+
+
+def peak_of(cmd):
+    """(peak MB of the summed Pss of ``cmd``'s process tree, the most processes seen at once, wall seconds)."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    peak, most, t0 = [0.0], [0], time.perf_counter()
+    log = []
+    reader = threading.Thread(target=lambda: log.extend(p.stdout), daemon=True)
+    reader.start()
+    while p.poll() is None:
+        pids = process_tree(p.pid)
+        peak[0] = max(peak[0], sum(rollup_mb(q, "Pss") for q in pids))
+        most[0] = max(most[0], len(pids))
+        time.sleep(SAMPLE_SECONDS)
+    reader.join()
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{''.join(log)[-3000:]}")
+    return peak[0], most[0], time.perf_counter() - t0
+
+
+def main(cases):
+    rows, summary = [], []
+    for case in cases:
+        demo, opts, meshes = CASES[case]
+        measured = []
+        for i, (mesh, rves) in enumerate(meshes):
+            with tempfile.TemporaryDirectory() as tmp:
+                cmd = [PY, os.path.join(ROOT, "demos", f"{demo}.py"), "--out", os.path.join(tmp, "o"), "--overwrite",
+                       *opts, *mesh, "--no-reference"]
+                if i == 0:  # the RVE prepared (cached) and the forms compiled before anything is measured
+                    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+                peak, most, seconds = peak_of(cmd)
+            measured.append((rves, peak))
+            rows.append(dict(case=case, rves=rves, peak_pss_mb=peak, processes=most, seconds=seconds,
+                             peak_mb_per_rve=peak / rves))
+            print(f"{case}: {rves} RVEs, peak {peak:.0f} MB over {most} processes ({peak / rves:.2f} MB per RVE), "
+                  f"{seconds:.0f} s", flush=True)
+        (na, pa), (nb, pb) = measured
+        slope = (pb - pa) / (nb - na)
+        summary.append(dict(case=case, slope_mb_per_rve=slope, intercept_mb=pa - slope * na))
+        print(f"{case}: {slope:.2f} MB per further RVE, {pa - slope * na:.0f} MB besides the RVEs", flush=True)
+    write_rows("memory_per_rve.csv", rows)
+    write_rows("memory_per_rve_summary.csv", summary)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:] or list(CASES))
