@@ -170,7 +170,8 @@ class Measures:
             along = fem.Function(fem.FunctionSpace(msh, ("DG", 0)))
             facets = self.boundaries.facets[where]
             cells = np.unique(np.concatenate([f2c.links(f) for f in facets])) if len(facets) else []
-            along.x.array[cells] = 1.0
+            dofs = [along.function_space.dofmap.cell_dofs(c)[0] for c in cells]  # (a cell's DG0 dof need not be its index)
+            along.x.array[dofs] = 1.0
             along.x.scatter_forward()
             # the residual's own test function (one made here may not be the key ufl.replace matches: the form
             # then came back unweighted, the whole reaction)
