@@ -240,26 +240,24 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
                                                                     "--rtol", "1e-2"]
     for name, opts in (("fork", []), ("batch", ["--backend", "batch"]), ("restore", ["--trials", "restore"])):
         demo("single_element.py", tmp_path / name, *size, "--strain-per-step",
-             "2e-3", "--no-reference", "--checkpoint-every", "0", *opts)
+             "2e-3", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
-    if dim == 2:  # --continuation off: every iteration restarts the RVEs from their converged states
-        for name, opts in (("fork-off", []), ("batch-off", ["--backend", "batch"]),
-                           ("restore-off", ["--trials", "restore"])):
-            demo("single_element.py", tmp_path / name, *size, "--strain-per-step", "2e-3", "--no-reference",
-                 "--checkpoint-every", "0", "--continuation", "off", *opts)
-            runs[name] = read_csv(tmp_path / name / "response.csv")
-        off = runs["fork-off"]
+    if dim == 2:  # --continuation off: every iteration restarts the RVEs from their converged states (as every
+        # step's first evaluation does in the runs above: each farm's restarts are compared there too)
+        demo("single_element.py", tmp_path / "fork-off", *size, "--strain-per-step", "2e-3", "--no-reference",
+             "--no-micro", "--checkpoint-every", "0", "--continuation", "off")
+        off = read_csv(tmp_path / "fork-off" / "response.csv")
         assert off["iterations"][1:].min() >= 2
         # continued evaluations re-run a quarter of the step's DEM path where the fork workers hold its branch
         # point; the restore trials and yade-batch jobs run it from the converged states (the same answers)
         assert np.all(runs["fork"]["dem_work"][1:] < 0.7 * off["dem_work"][1:])
-    for ref, others in (("fork", ("batch", "restore")), ("fork-off", ("batch-off", "restore-off"))):
-        for other in (others if ref in runs else ()):
-            tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
-            for col in runs[ref]:  # (continued: only the fork workers save DEM work)
-                if col != "wall_seconds" and not (col == "dem_work" and ref == "fork"):
-                    assert np.allclose(runs[ref][col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), \
-                        (other, col)
+        assert not np.allclose(off["sxx"], runs["fork"]["sxx"], rtol=1e-9)  # another path: the comparison can fail
+    for other in ("batch", "restore"):
+        tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
+        for col in runs["fork"]:  # (continued: only the fork workers save DEM work)
+            if col not in ("wall_seconds", "dem_work"):
+                assert np.allclose(runs["fork"][col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), \
+                    (other, col)
 
 
 @pytest.mark.slow
@@ -453,7 +451,7 @@ def test_two_and_four_ranks_give_the_serial_response(tmp_path, cache):
     the serial response through two steps, each RVE's state checkpointed once, one fields.xdmf."""
     for n in (1, 2, 4):
         demo("biaxial.py", tmp_path / f"r{n}", "--mesh", "2", "2", "--particles", "60", "--steps", "2",
-             "--no-reference", "--checkpoint-every", "2", mpi=n)
+             "--no-reference", "--no-render", "--checkpoint-every", "2", mpi=n)
     serial = read_csv(tmp_path / "r1" / "response.csv")
     for n in (2, 4):
         assert len(os.listdir(tmp_path / f"r{n}" / "checkpoints" / "step_00002" / "states")) == 16, n

@@ -10,7 +10,7 @@ from yade_rve.file_io import read_csv
 
 # no checkpoints; the step-1 states saved for the micro output are the recovery base: a fault in step 3
 # must replay step 2 on the restarted worker
-SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no-reference",
+SHORT = ["--particles", "60", "--steps", "3", "--strain-per-step", "2e-3", "--no-reference", "--no-render",
          "--checkpoint-every", "0"]
 
 
@@ -82,11 +82,13 @@ def test_repeated_failure_stops_cleanly_naming_the_gauss_point(tmp_path, clean):
 
 @pytest.mark.slow
 def test_batch_job_fault_is_retried(tmp_path, clean):
-    p = run(tmp_path / "o", "--backend", "batch", fault="kill 0 3")  # its first job: the initial state
+    # its first job: the initial state; one load step after it (yade-batch costs about 10 s an iteration)
+    p = run(tmp_path / "o", "--backend", "batch", "--steps", "1", fault="kill 0 3")
     assert p.returncode == 0, p.stdout[-3000:]
     assert "running them again" in p.stdout
     # (yade-batch jobs run continued evaluations from the converged states: the same answers, more DEM work)
-    same(clean, read_csv(tmp_path / "o" / "response.csv"), skip=("wall_seconds", "dem_work"))
+    same({k: v[:2] for k, v in clean.items()}, read_csv(tmp_path / "o" / "response.csv"),
+         skip=("wall_seconds", "dem_work"))
 
 
 RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint at step 2
@@ -94,20 +96,20 @@ RESUMABLE = {  # case -> demo and the options of a short run with a checkpoint a
     # with the carried relaxation, step 3's first correction needs step 2's first Aitken factor)
     # (four steps after the resume: the solver's modulus, the tangent floor's and the platens' scale, is the run's)
     "single_element": ("single_element", ["--particles", "60", "--steps", "6", "--strain-per-step", "2e-3",
-                                          "--no-reference", "--checkpoint-every", "2", "--extrapolation", "0.5",
-                                          "--carry-relaxation", "2"]),
+                                          "--no-reference", "--no-render", "--checkpoint-every", "2",
+                                          "--extrapolation", "0.5", "--carry-relaxation", "2"]),
     # 3D: eight sphere RVEs in one brick
     "single_element_3d": ("single_element", ["--dim", "3", "--particles", "100", "--steps", "4", "--strain-per-step",
-                                             "2e-3", "--no-reference", "--checkpoint-every", "2"]),
+                                             "2e-3", "--no-reference", "--no-render", "--checkpoint-every", "2"]),
     # the u-p problem: the pore pressure is part of the checkpoint (2 s steps at 1e-4 m/s: 2e-3 of strain each;
     # rtol 1e-2: the residual of 100-disc undrained RVEs stalls near 4e-3)
     "undrained_biaxial": ("undrained_biaxial", ["--mesh", "1", "1", "--particles", "100", "--steps", "4",
-                                                "--time-step", "2", "--rtol", "1e-2", "--no-reference",
+                                                "--time-step", "2", "--rtol", "1e-2", "--no-reference", "--no-render",
                                                 "--checkpoint-every", "2"]),
     # stress-controlled reversals: the control state (direction, turning points) must survive the restart
     "cyclic_simple_shear": ("cyclic_simple_shear", ["--single-element", "--amplitude", "1.5e4", "--cycles", "1",
                                                     "--strain-per-step", "2e-3", "--no-reference",
-                                                    "--checkpoint-every", "2"]),
+                                                    "--no-render", "--checkpoint-every", "2"]),
 }
 
 
