@@ -134,6 +134,12 @@ def micro_state(states=None, dim=None):
     )
 
 
+def intact_bonds():
+    """The number of real contacts of the scene holding an intact cohesive bond (cohesive-rolling contacts,
+    ``CohFrictPhys.cohesionBroken`` False); 0 with the unbonded law."""
+    return sum(1 for i in O.interactions if i.isReal and getattr(i.phys, "cohesionBroken", True) is False)
+
+
 def summary():
     """JSON-friendly description of the scene: dimension, particles, stress (Voigt order), micro state."""
     dim = dimension()
