@@ -12,9 +12,14 @@ mean lies within the pure-DEM mean +- 2 standard errors (of the pure-DEM ensembl
 triaxial test) to 5 % in 50 steps; it also records each run's RVE evaluations and DEM work per load step
 (timing.json) and, past the peak, the relative differences of the ensembles' mean and standard deviation of q/p.
 
-Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--seeds 5] [--plot-only]
+``--bonded S``: the 2D single element with RVEs bonded at S Pa (cohesive-rolling, normal and shear cohesion; issue
+44) to 4 %, past their breakage: a run that stops there (exit 3) keeps its curves to where it stopped (the levels
+count the runs that reached them: ``multiscale_runs``) and its RVE's pure-DEM test runs on its own
+(``python -m yade_rve reference``, the demo's test).
+
+Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--bonded S] [--seeds 5] [--plot-only]
 Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed) and
-ensemble.png (``--dim 3``: ensemble_3d.csv, ensemble_3d_runs.csv, ensemble_3d.png).  Not a timed test.
+ensemble.png (``--dim 3``: ensemble_3d.*; ``--bonded``: ensemble_bonded.*).  Not a timed test.
 """
 import argparse
 import json
@@ -23,63 +28,83 @@ import tempfile
 
 import numpy as np
 
+import bonded_runs
 from runner import PY, RESULTS, ROOT, read_rows, write_rows
 
 STRAIN = {2: 0.10, 3: 0.05}  # the last axial strain (compression) of each dimension's runs
 PARTICLES = {2: 400, 3: 1000}
 LEVELS = np.round(np.arange(0.005, 0.1001, 0.005), 4)
+BONDED_STRAIN = 0.04  # --bonded runs: to 4 %, past the breakage (about 2.5 to 3 %)
 
 
-def levels(dim):
-    return LEVELS[LEVELS <= STRAIN[dim] + 1e-9]
+def levels(dim, strain=None):
+    return LEVELS[LEVELS <= (strain or STRAIN[dim]) + 1e-9]
 
 
-def at_levels(data, column, dim=2):
-    """``column`` of a response (multiscale or reference) interpolated at the axial strains levels(dim)."""
+def at_levels(data, column, dim=2, strain=None):
+    """``column`` of a response (multiscale or reference) interpolated at the axial strains levels(dim, strain)
+    (NaN beyond its last strain)."""
     ea = -np.asarray(data["axial_strain"])
     order = np.argsort(ea)
-    return np.interp(levels(dim), ea[order], np.asarray(column)[order], right=np.nan)
+    at = levels(dim, strain)
+    return np.where(at <= ea.max() + 1e-9, np.interp(at, ea[order], np.asarray(column)[order]), np.nan)
 
 
-def run_seed(seed, work, dim=2):
-    """(multiscale, pure DEM) curves {qp, ev} at levels(dim), the wall seconds and timing.json for one packing
-    seed."""
+def run_seed(seed, work, dim=2, bonded=0.0):
+    """(multiscale, pure DEM) curves {qp, ev} at the strain levels, the wall seconds, timing.json and the exit
+    status for one packing seed.  ``bonded`` (Pa): bonds of that strength, to BONDED_STRAIN; a run that stops at
+    the breakage (exit 3) keeps its curves to there, and its RVE's pure-DEM test is run apart."""
     import subprocess
     from yade_rve.file_io import read_csv
     out = os.path.join(work, f"seed{seed}")
-    steps = int(round(STRAIN[dim] / 1e-3))
+    strain = BONDED_STRAIN if bonded else STRAIN[dim]
     cmd = [PY, os.path.join(ROOT, "demos", "single_element.py"), "--out", out, "--overwrite", "--seed", str(seed),
-           "--dim", str(dim), "--steps", str(steps), "--strain-per-step", "1e-3", "--no-micro",
-           "--checkpoint-every", "0"]
+           "--dim", str(dim), "--steps", str(int(round(strain / 1e-3))), "--strain-per-step", "1e-3", "--no-micro",
+           "--checkpoint-every", "0", *bonded_runs.material_options(bonded, work)]
     print("running", " ".join(cmd[2:]), flush=True)
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    if p.returncode != 0:
+    if p.returncode != 0 and not (bonded and p.returncode == 3):
         raise SystemExit(f"seed {seed} failed ({p.returncode}):\n{p.stdout[-3000:]}")
+    reference = os.path.join(out, "reference.csv")
+    if p.returncode == 3:  # stopped at the breakage: the pure-DEM test of its RVE on its own
+        print("  " + next(line for line in p.stdout.splitlines() if line.startswith("error:")), flush=True)
+        rve = json.load(open(os.path.join(out, "config.json")))["rve"]
+        subprocess.run([PY, "-m", "yade_rve", "reference", "--rve", rve, "--test", "biaxial", "--pressure", "1e5",
+                        "--axial-strain", str(strain), "--strain-per-step", "1e-5", "--out",
+                        os.path.join(out, "alone")], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+        reference = os.path.join(out, "alone", "response.csv")
     curves = {}
-    for name in ("response", "reference"):
-        d = read_csv(os.path.join(out, name + ".csv"))
-        curves[name] = dict(qp=at_levels(d, d["q"] / d["p"], dim), ev=at_levels(d, d["volumetric_strain"], dim))
+    for name, path in (("response", os.path.join(out, "response.csv")), ("reference", reference)):
+        d = read_csv(path)
+        curves[name] = dict(qp=at_levels(d, d["q"] / d["p"], dim, strain),
+                            ev=at_levels(d, d["volumetric_strain"], dim, strain))
     wall = float(read_csv(os.path.join(out, "response.csv"))["wall_seconds"].sum())
-    with open(os.path.join(out, "timing.json")) as f:
-        timing = json.load(f)
-    return curves["response"], curves["reference"], wall, timing
+    timing = dict(iterations=np.nan, steps=1, dem_work_mean=np.nan, cut_steps=np.nan)
+    if os.path.exists(os.path.join(out, "timing.json")):
+        with open(os.path.join(out, "timing.json")) as f:
+            timing = json.load(f)
+    return curves["response"], curves["reference"], wall, timing, p.returncode
 
 
-def summarise(runs, dim=2):
+def summarise(runs, dim=2, strain=None):
     """One row per strain level: ensemble means, standard errors and standard deviations, the check, and the
-    multiscale ensemble's mean and standard deviation of q/p relative to the pure-DEM ones (% of its mean)."""
+    multiscale ensemble's mean and standard deviation of q/p relative to the pure-DEM ones (% of its mean).
+    Runs that stopped before a level (bonded) leave it: ``multiscale_runs`` counts those that reached it."""
     rows = []
-    for i, level in enumerate(levels(dim)):
+    for i, level in enumerate(levels(dim, strain)):
         row = dict(axial_strain=float(level))
         for q in ("qp", "ev"):
             ms = np.array([r[f"ms_{q}"][i] for r in runs])
+            ms = ms[np.isfinite(ms)]
             dem = np.array([r[f"dem_{q}"][i] for r in runs])
-            n = len(runs)
-            se_dem = dem.std(ddof=1) / np.sqrt(n)
-            row.update({f"{q}_multiscale_mean": ms.mean(), f"{q}_multiscale_se": ms.std(ddof=1) / np.sqrt(n),
+            n, se_dem = len(ms), dem.std(ddof=1) / np.sqrt(len(dem))
+            sd_ms = ms.std(ddof=1) if n > 1 else np.nan
+            row.update({f"{q}_multiscale_mean": ms.mean() if n else np.nan,
+                        f"{q}_multiscale_se": sd_ms / np.sqrt(n) if n else np.nan,
                         f"{q}_dem_mean": dem.mean(), f"{q}_dem_se": se_dem,
-                        f"{q}_multiscale_sd": ms.std(ddof=1), f"{q}_dem_sd": dem.std(ddof=1),
-                        f"{q}_inside_2se": int(abs(ms.mean() - dem.mean()) <= 2 * se_dem)})
+                        f"{q}_multiscale_sd": sd_ms, f"{q}_dem_sd": dem.std(ddof=1),
+                        f"{q}_inside_2se": int(n > 0 and abs(ms.mean() - dem.mean()) <= 2 * se_dem)})
+        row["multiscale_runs"] = n
         row["qp_mean_difference_pct"] = 100 * (row["qp_multiscale_mean"] / row["qp_dem_mean"] - 1)
         row["qp_sd_difference_pct"] = 100 * (row["qp_multiscale_sd"] - row["qp_dem_sd"]) / row["qp_dem_mean"]
         rows.append(row)
@@ -114,24 +139,29 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--dim", type=int, choices=[2, 3], default=2)
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--bonded", type=float, default=0.0,
+                    help="2D: RVEs bonded at this strength (Pa, cohesive-rolling), to 4 %%")
     ap.add_argument("--plot-only", action="store_true")
     args = ap.parse_args()
+    if args.bonded and args.dim != 2:
+        ap.error("--bonded: 2D only")
     name = "ensemble" if args.dim == 2 else "ensemble_3d"
+    name, strain = (name + "_bonded", BONDED_STRAIN) if args.bonded else (name, None)
     if not args.plot_only:
         runs, per_seed = [], []
         with tempfile.TemporaryDirectory() as work:
             for seed in range(1, args.seeds + 1):
-                ms, dem, wall, timing = run_seed(seed, work, args.dim)
+                ms, dem, wall, timing, status = run_seed(seed, work, args.dim, args.bonded)
                 runs.append(dict(ms_qp=ms["qp"], ms_ev=ms["ev"], dem_qp=dem["qp"], dem_ev=dem["ev"]))
                 work_per_step = dict(evaluations_per_step=timing["iterations"] / timing["steps"],
                                      dem_work_per_step=timing["dem_work_mean"], cut_steps=timing["cut_steps"])
                 print(f"seed {seed}: {work_per_step['evaluations_per_step']:.2f} RVE evaluations and DEM work "
                       f"{work_per_step['dem_work_per_step']:.2f} per load step", flush=True)
-                for i, level in enumerate(levels(args.dim)):
-                    per_seed.append(dict(seed=seed, axial_strain=float(level), qp_multiscale=ms["qp"][i],
+                for i, level in enumerate(levels(args.dim, strain)):
+                    per_seed.append(dict(seed=seed, exit=status, axial_strain=float(level), qp_multiscale=ms["qp"][i],
                                          qp_dem=dem["qp"][i], ev_multiscale=ms["ev"][i], ev_dem=dem["ev"][i],
                                          multiscale_wall_seconds=wall, **work_per_step))
-        rows = summarise(runs, args.dim)
+        rows = summarise(runs, args.dim, strain)
         for r in rows:
             r["seeds"] = args.seeds
         write_rows(f"{name}.csv", rows)
