@@ -70,6 +70,14 @@ def given_options(argv):
     return {a[2:].split("=", 1)[0].replace("-", "_") for a in argv if a.startswith("--")}
 
 
+BONDED_RTOL = 1e-2  # the --rtol default with bonded RVEs (below it a breakage step has no root: docs/demos.md)
+
+
+def bonded(material):
+    """True if the material parameters ``material`` (dict or None) bond the particles (a cohesion above 0)."""
+    return bool(material) and max(material.get("normal_cohesion", 0.0), material.get("shear_cohesion", 0.0)) > 0
+
+
 def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     """Options shared by the demos; defaults are each demo's quick run (``dim``: its dimension, 2 or 3;
     ``mesh``: its element counts, one per direction).
@@ -113,7 +121,9 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
                          "RVEs (default; about 2.6 x the workers' memory while it runs), or restoring "
                          "scene-string copies (about 11 ms more per RVE and evaluation, no copies)")
-    ap.add_argument("--rtol", type=float, default=rtol, help="relative residual tolerance")
+    ap.add_argument("--rtol", type=float, default=rtol,
+                    help=f"relative residual tolerance (with bonded RVEs, --material with a cohesion: at least "
+                         f"{BONDED_RTOL:g} unless given)")
     ap.add_argument("--utol", type=float, default=3e-2,
                     help="tolerance of the last displacement correction, relative to the load step's increment")
     advanced.add_argument("--continuation", default=None,
@@ -396,6 +406,8 @@ def _check(args, increments=None):
         except ValueError as e:
             bad("--material", str(e).split(": ", 1)[1])
         args.material = os.path.abspath(args.material)
+        if bonded(args.material_parameters) and "rtol" not in given_options(sys.argv[1:]) and not args.resume:
+            args.rtol = max(args.rtol, BONDED_RTOL)
     if args.rve_field < 1:
         bad("--rve-field", f"needs at least 1 packing, got {args.rve_field}")
     if args.rve_field > 1 and args.rve is not None:

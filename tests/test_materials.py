@@ -82,6 +82,22 @@ def test_cohesion_raises_the_pure_dem_strength(tmp_path, cache):
     assert prepared_rve(100, 1e5, seed=3, material=bonded) != prepared_rve(100, 1e5, seed=3)
 
 
+def test_bonded_rves_get_the_tolerance_their_breakage_allows(tmp_path, cache):
+    """With bonds (a cohesion above 0) the demos' --rtol default is 1e-2 (coupling.options.BONDED_RTOL: below it
+    a breakage step of the bonded single element has no root, benchmarks/bonded_scan.py); given, it is kept; a
+    cohesive-rolling law without bonds keeps the demo's own default."""
+    runs = {"bonded": ({"contact_law": "cohesive-rolling", "normal_cohesion": 2e7, "shear_cohesion": 2e7}, [], 1e-2),
+            "bonded, given": ({"contact_law": "cohesive-rolling", "normal_cohesion": 2e7}, ["--rtol", 1e-3], 1e-3),
+            "rolling": ({"contact_law": "cohesive-rolling", "rolling_stiffness": 2.0, "rolling_friction": 0.3}, [],
+                        1e-3)}
+    for i, (name, (material, opts, rtol)) in enumerate(runs.items()):
+        path = tmp_path / f"m{i}.json"
+        path.write_text(json.dumps(material))
+        run_py(ROOT / "demos" / "single_element.py", "--out", tmp_path / f"o{i}", "--particles", 40, "--steps", 1,
+               "--material", path, "--no-reference", "--no-micro", "--checkpoint-every", 0, *opts)
+        assert json.load(open(tmp_path / f"o{i}" / "config.json"))["options"]["rtol"] == rtol, name
+
+
 def test_demo_refuses_bad_material(tmp_path):
     bad = tmp_path / "m.json"
     bad.write_text("{not json")
