@@ -2,15 +2,16 @@
 
 One Q1 element of 400-disc RVEs bonded at 2e7 Pa (normal and shear cohesion, cohesive-rolling contacts), biaxial
 compression under 100 kPa to 4 % at the DEM rate 1e-5, against the pure-DEM biaxial test of the same RVE
-(``demos/single_element.py --material``, its defaults: rtol 1e-3, continued evaluations), for these variants:
-the default (load steps of 1e-3), ``--continuation off`` (each iteration restarts the RVEs from their converged
-states), load steps of 5e-4, ``--tangent perturbation`` (the finite-difference tangent of the trial state, which
-sees an RVE soften; restarts) and ``--relax 1e-2`` (each evaluation ends with the cell held until its unbalanced
-force ratio is below 1e-2: a breakage's cascade runs out within the evaluation; restarts).  For each (bonded_runs.summary): exit status (and the error's line where it stopped),
-steps cut, RVE evaluations and DEM work per load step, the q/p RMS deviation from pure DEM to the pure-DEM peak and
-to the peak + 1 % (issue 44's floor: 3 %), and the axial strains of the two q/p peaks.
+(``demos/single_element.py --material``), for these variants (VARIANTS), at rtol 1e-3 (the unbonded default) and
+1e-2 (the bonded default): continued evaluations (the default, load steps of 1e-3), ``--continuation off`` (each
+iteration restarts the RVEs from their converged states), load steps of 5e-4, ``--tangent perturbation`` (the
+finite-difference tangent of the trial state, which sees an RVE soften; restarts) and ``--relax 1e-2`` (each
+evaluation ends with the cell held until its unbalanced force ratio is below 1e-2: a breakage's cascade runs out
+within the evaluation; restarts).  For each (bonded_runs.summary): exit status (and the error's line where it
+stopped), steps cut, RVE evaluations and DEM work per load step, the q/p RMS deviation from pure DEM to the
+pure-DEM peak and to the peak + 1 % (issue 44's floor: 3 %), and the axial strains of the two q/p peaks.
 
-Why: the default run's converged strain path (each load step's increment, lateral and axial, applied linearly
+Why: the rtol 1e-3 run's converged strain path (each load step's increment, lateral and axial, applied linearly
 within the step as a restart would) replayed on the same RVE in pure DEM (yade_rve.rve.RVE.apply, committed step
 by step), and again with each lateral increment perturbed by 1 % (within the solver's displacement tolerance):
 where the replay's lateral stress leaves the confining pressure, one RVE's stress is no longer a function of the
@@ -18,7 +19,7 @@ step's end strain alone; where the perturbed replay leaves the replay as far, no
 determines it better.  Per step: the bonds broken in it and the Eq. 5 tangent of its start against its answer.
 
 Writes benchmarks/results/bonded_breakage.csv (per variant) and bonded_breakage_replay.csv (per load step).
-Usage: scripts/py benchmarks/bonded_breakage.py   (about 15 min)
+Usage: scripts/py benchmarks/bonded_breakage.py [--variants NAME ...]   (about 25 min for all)
 """
 import json
 import os
@@ -27,11 +28,18 @@ import tempfile
 import numpy as np
 
 import bonded_runs
-from runner import write_rows
+from runner import RESULTS, read_rows, write_rows
 
-VARIANTS = {"default": [], "continuation off": ["--continuation", "off"],
-            "load step 5e-4": ["--strain-per-step", "5e-4", "--steps", "80"],
-            "perturbation tangent": ["--tangent", "perturbation"], "relaxed 1e-2": ["--relax", "1e-2"]}
+H5 = ["--strain-per-step", "5e-4", "--steps", "80"]
+VARIANTS = {  # (rtol 1e-3: the unbonded default; 1e-2: the bonded one, coupling.options.BONDED_RTOL)
+    "rtol 1e-3, continued": ["--rtol", "1e-3"],
+    "rtol 1e-3, continuation off": ["--rtol", "1e-3", "--continuation", "off"],
+    "rtol 1e-3, load step 5e-4": ["--rtol", "1e-3", *H5],
+    "rtol 1e-3, perturbation tangent": ["--rtol", "1e-3", "--tangent", "perturbation"],
+    "rtol 1e-3, relaxed 1e-2": ["--rtol", "1e-3", "--relax", "1e-2"],
+    "default (rtol 1e-2, continued)": [], "rtol 1e-2, continuation off": ["--continuation", "off"],
+    "rtol 1e-2, load step 5e-4": H5, "rtol 1e-2, load step 5e-4, continuation off": [*H5, "--continuation", "off"]}
+REPLAYED = "rtol 1e-3, continued"
 STRAIN, STRENGTH = 0.04, 2e7
 PERTURBATION = 1e-2  # of each step's lateral increment: within the solver's displacement tolerance (utol 3e-2)
 
@@ -83,14 +91,24 @@ def replay(out):
 
 
 def main():
-    rows = []
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
+                    help="run these (the others' rows in bonded_breakage.csv are kept)")
+    args = ap.parse_args()
+    old = os.path.join(RESULTS, "bonded_breakage.csv")
+    rows = [r for r in (read_rows("bonded_breakage.csv") if os.path.exists(old) else [])
+            if r["variant"] in VARIANTS and r["variant"] not in args.variants]
     with tempfile.TemporaryDirectory() as work:
         outs = {}
-        for name, opts in VARIANTS.items():
-            row, outs[name] = run_variant(name, opts, work)
+        for name in args.variants:
+            row, outs[name] = run_variant(name, VARIANTS[name], work)
             rows.append(row)
-        write_rows("bonded_breakage.csv", rows)
-        path = replay(outs["default"])
+            rows.sort(key=lambda r: list(VARIANTS).index(r["variant"]))
+            write_rows("bonded_breakage.csv", rows)
+        if REPLAYED not in outs:
+            return
+        path = replay(outs[REPLAYED])
     write_rows("bonded_breakage_replay.csv", path)
     p0 = 1e5
     for name in ("replay", "perturbed"):

@@ -1,7 +1,8 @@
 """Where the method fails with bonds (issue 44): a stability map of the single element and the 2 x 4 biaxial
 specimen over bond strength, load step and RVE size.
 
-Each cell: ``demos/single_element.py`` (one Q1 element, its defaults: DEM rate 1e-5, rtol 1e-3) or
+Each cell: ``demos/single_element.py`` (one Q1 element, its defaults: DEM rate 1e-5, rtol 1e-3, for bonded RVEs
+1e-2: the ``rtol`` column; the committed single-element cells ran before that bonded default, at 1e-3) or
 ``demos/biaxial.py --mesh 2 4`` (smooth platens, its defaults: DEM rate 3e-5, rtol 1e-2), both with continued
 evaluations, biaxial compression under 100 kPa to 4 % axial strain, with cohesive-rolling contacts bonded at the
 strength S (normal and shear cohesion, Pa; S = 0: the default linear law, unbonded), load steps of H and RVEs of N

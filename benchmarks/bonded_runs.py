@@ -1,6 +1,7 @@
 """One demo run with bonded RVEs, summarised against its pure-DEM run (shared by the bonded benchmarks, issue 44).
 
-A run's summary: exit status and, where it stopped, its error line; the last axial strain reached; steps cut; RVE
+A run's summary: exit status and, where it stopped, its error line; its residual tolerance; the last axial strain
+reached; steps cut; RVE
 evaluations per load step (with the attempts of cut steps where the run finished: timing.json) and DEM work per
 load step; the axial strains of the pure-DEM and the multiscale q/p peaks, the pure-DEM peak q/p, and the q/p RMS
 deviation from pure DEM to the pure-DEM peak and to the peak + 1 % (issue 44's measure).
@@ -58,6 +59,7 @@ def summary(out, returncode, stdout):
         row["why"] = row["why"] or stdout.strip().splitlines()[-1][:200]
         return row
     ms = read_csv(resp)
+    row["rtol"] = json.load(open(os.path.join(out, "config.json")))["options"]["rtol"]
     steps = max(len(ms["step"]) - 1, 1)
     row.update(last_strain=float(-ms["axial_strain"][-1]), cut_steps=int(np.sum(ms["cuts"][1:] > 0)),
                evaluations_per_step=float(ms["iterations"][1:].sum()) / steps,
