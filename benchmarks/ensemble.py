@@ -17,7 +17,8 @@ triaxial test) to 5 % in 50 steps; it also records each run's RVE evaluations an
 count the runs that reached them: ``multiscale_runs``) and its RVE's pure-DEM test runs on its own
 (``python -m yade_rve reference``, the demo's test).
 
-Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--bonded S] [--seeds 5] [--plot-only]
+Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--bonded S] [--seeds 5] [--options "..."] [--name N]
+       [--plot-only]
 Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed) and
 ensemble.png (``--dim 3``: ensemble_3d.*; ``--bonded``: ensemble_bonded.*).  Not a timed test.
 """
@@ -50,17 +51,18 @@ def at_levels(data, column, dim=2, strain=None):
     return np.where(at <= ea.max() + 1e-9, np.interp(at, ea[order], np.asarray(column)[order]), np.nan)
 
 
-def run_seed(seed, work, dim=2, bonded=0.0):
+def run_seed(seed, work, dim=2, bonded=0.0, extra=()):
     """(multiscale, pure DEM) curves {qp, ev} at the strain levels, the wall seconds, timing.json and the exit
     status for one packing seed.  ``bonded`` (Pa): bonds of that strength, to BONDED_STRAIN; a run that stops at
-    the breakage (exit 3) keeps its curves to there, and its RVE's pure-DEM test is run apart."""
+    the breakage (exit 3) keeps its curves to there, and its RVE's pure-DEM test is run apart.  ``extra``: more
+    options of the demo."""
     import subprocess
     from yade_rve.file_io import read_csv
     out = os.path.join(work, f"seed{seed}")
     strain = BONDED_STRAIN if bonded else STRAIN[dim]
     cmd = [PY, os.path.join(ROOT, "demos", "single_element.py"), "--out", out, "--overwrite", "--seed", str(seed),
            "--dim", str(dim), "--steps", str(int(round(strain / 1e-3))), "--strain-per-step", "1e-3", "--no-micro",
-           "--checkpoint-every", "0", *bonded_runs.material_options(bonded, work)]
+           "--checkpoint-every", "0", *bonded_runs.material_options(bonded, work), *extra]
     print("running", " ".join(cmd[2:]), flush=True)
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if p.returncode != 0 and not (bonded and p.returncode == 3):
@@ -141,17 +143,20 @@ def main():
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--bonded", type=float, default=0.0,
                     help="2D: RVEs bonded at this strength (Pa, cohesive-rolling), to 4 %%")
+    ap.add_argument("--options", default="", help="more options of the demo, one string (e.g. \"--rtol 1e-2\")")
+    ap.add_argument("--name", default=None, help="results' name (default: ensemble, ensemble_3d, ensemble_bonded)")
     ap.add_argument("--plot-only", action="store_true")
     args = ap.parse_args()
     if args.bonded and args.dim != 2:
         ap.error("--bonded: 2D only")
     name = "ensemble" if args.dim == 2 else "ensemble_3d"
     name, strain = (name + "_bonded", BONDED_STRAIN) if args.bonded else (name, None)
+    name = args.name or name
     if not args.plot_only:
         runs, per_seed = [], []
         with tempfile.TemporaryDirectory() as work:
             for seed in range(1, args.seeds + 1):
-                ms, dem, wall, timing, status = run_seed(seed, work, args.dim, args.bonded)
+                ms, dem, wall, timing, status = run_seed(seed, work, args.dim, args.bonded, args.options.split())
                 runs.append(dict(ms_qp=ms["qp"], ms_ev=ms["ev"], dem_qp=dem["qp"], dem_ev=dem["ev"]))
                 work_per_step = dict(evaluations_per_step=timing["iterations"] / timing["steps"],
                                      dem_work_per_step=timing["dem_work_mean"], cut_steps=timing["cut_steps"])
@@ -163,7 +168,7 @@ def main():
                                          multiscale_wall_seconds=wall, **work_per_step))
         rows = summarise(runs, args.dim, strain)
         for r in rows:
-            r["seeds"] = args.seeds
+            r["seeds"], r["options"] = args.seeds, args.options
         write_rows(f"{name}.csv", rows)
         write_rows(f"{name}_runs.csv", per_seed)
     rows = read_rows(f"{name}.csv")
