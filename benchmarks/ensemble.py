@@ -113,7 +113,7 @@ def summarise(runs, dim=2, strain=None):
     return rows
 
 
-def plot(rows, path, dim=2):
+def plot(rows, path, dim=2, bonded=0.0):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -133,7 +133,8 @@ def plot(rows, path, dim=2):
     ax[0].legend(fontsize=8)
     n = int(rows[0].get("seeds", 0)) or ""
     kind = "discs" if dim == 2 else "spheres"
-    fig.suptitle(f"{n} packings of {PARTICLES[dim]} {kind}: single element vs pure DEM (ensembles)")
+    bonds = f" bonded at {bonded:g} Pa" if bonded else ""
+    fig.suptitle(f"{n} packings of {PARTICLES[dim]} {kind}{bonds}: single element vs pure DEM (ensembles)")
     save_figure(fig, path)
 
 
@@ -183,7 +184,7 @@ def main():
         print("q/p, multiscale against pure DEM: mean " + ", ".join(
             f"{100 * r['axial_strain']:.1f} %: {r['qp_mean_difference_pct']:+.1f}" for r in rows) + " (%); standard "
             "deviation " + ", ".join(f"{r['qp_sd_difference_pct']:+.1f}" for r in rows) + " (% of the mean)")
-    plot(rows, os.path.join(RESULTS, f"{name}.png"), args.dim)
+    plot(rows, os.path.join(RESULTS, f"{name}.png"), args.dim, args.bonded)
 
 
 if __name__ == "__main__":
