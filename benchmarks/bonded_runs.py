@@ -9,6 +9,7 @@ deviation from pure DEM to the pure-DEM peak and to the peak + 1 % (issue 44's m
 import json
 import os
 import subprocess
+import threading
 
 import numpy as np
 
@@ -27,7 +28,8 @@ def material_options(strength, work):
     if not material(strength):
         return []
     path = os.path.join(work, f"bonded_{strength:g}.json")
-    with open(path + f".{os.getpid()}.{id(work)}.tmp", "w") as f:  # cells written at once: rename, never half a file
+    # cells written at once by threads: a name of this thread's own, renamed, never half a file
+    with open(path + f".{os.getpid()}.{threading.get_ident()}.tmp", "w") as f:
         json.dump(material(strength), f)
     os.replace(f.name, path)
     return ["--material", path]

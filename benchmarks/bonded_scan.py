@@ -7,7 +7,7 @@ iteration seeks a root of one function, the lateral stress after the step agains
 benchmark draws that function where the iteration fails.
 
 ``demos/single_element.py`` with 400-disc RVEs bonded at 2e7 Pa, ``--continuation off`` (every evaluation a
-restart), load steps of 1e-3, stops at its breakage step (exit 3) after checkpointing its last converged step (and
+restart), ``--rtol 1e-3`` (the unbonded default), load steps of 1e-3, stops at its breakage step (exit 3) after checkpointing its last converged step (and
 every fifth); its converged path is replayed on the same RVE in pure DEM (the same linear increments), once
 continued in memory and once restored from scene strings after every step (the same states to round-off): how far
 the two replays' lateral stresses part, and the run's. From the run's converged states of step K (its checkpoints:
@@ -102,7 +102,8 @@ def main():
     with tempfile.TemporaryDirectory() as work:
         out = os.path.join(work, "off")
         run = bonded_runs.run("single_element.py", out, [*bonded_runs.material_options(STRENGTH, work), "--steps",
-                                                          "40", "--continuation", "off", "--checkpoint-every", "5",
+                                                          "40", "--continuation", "off", "--rtol", "1e-3",
+                                                          "--checkpoint-every", "5",
                                                           "--keep-checkpoints", "10"])
         print(bonded_runs.line(run), flush=True)
         from yade_rve.file_io import read_csv

@@ -14,12 +14,13 @@ triaxial test) to 5 % in 50 steps; it also records each run's RVE evaluations an
 
 ``--bonded S``: the 2D single element with RVEs bonded at S Pa (cohesive-rolling, normal and shear cohesion; issue
 44) to 4 %, past their breakage: a run that stops there (exit 3) keeps its curves to where it stopped (the levels
-count the runs that reached them: ``multiscale_runs``) and its RVE's pure-DEM test runs on its own
+count the runs that reached them, ``qp_runs``: both ensembles over those) and its RVE's pure-DEM test runs on its own
 (``python -m yade_rve reference``, the demo's test).
 
 Usage: scripts/py benchmarks/ensemble.py [--dim 3] [--bonded S] [--seeds 5] [--options "..."] [--name N]
        [--plot-only]
-Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed) and
+Writes benchmarks/results/ensemble.csv (one row per strain level), ensemble_runs.csv (per seed and level),
+ensemble_seeds.csv (per seed: its q/p RMS deviation at the levels) and
 ensemble.png (``--dim 3``: ensemble_3d.*; ``--bonded``: ensemble_bonded.*).  Not a timed test.
 """
 import argparse
@@ -70,9 +71,11 @@ def run_seed(seed, work, dim=2, bonded=0.0, extra=()):
     reference = os.path.join(out, "reference.csv")
     if p.returncode == 3:  # stopped at the breakage: the pure-DEM test of its RVE on its own
         print("  " + next(line for line in p.stdout.splitlines() if line.startswith("error:")), flush=True)
-        rve = json.load(open(os.path.join(out, "config.json")))["rve"]
-        subprocess.run([PY, "-m", "yade_rve", "reference", "--rve", rve, "--test", "biaxial", "--pressure", "1e5",
-                        "--axial-strain", str(strain), "--strain-per-step", "1e-5", "--out",
+        config = json.load(open(os.path.join(out, "config.json")))
+        o = config["options"]  # (the demo's own test: its pressure and DEM rate)
+        subprocess.run([PY, "-m", "yade_rve", "reference", "--rve", config["rve"], "--test", "biaxial", "--pressure",
+                        repr(o["pressure"]), "--axial-strain", str(strain), "--strain-per-step",
+                        repr(o["dem_strain_rate"]), "--out",
                         os.path.join(out, "alone")], check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
         reference = os.path.join(out, "alone", "response.csv")
     curves = {}
@@ -91,26 +94,46 @@ def run_seed(seed, work, dim=2, bonded=0.0, extra=()):
 def summarise(runs, dim=2, strain=None):
     """One row per strain level: ensemble means, standard errors and standard deviations, the check, and the
     multiscale ensemble's mean and standard deviation of q/p relative to the pure-DEM ones (% of its mean).
-    Runs that stopped before a level (bonded) leave it: ``multiscale_runs`` counts those that reached it."""
+    Runs that stopped before a level (bonded) leave it, in both ensembles: ``qp_runs`` counts those that reached
+    it."""
     rows = []
     for i, level in enumerate(levels(dim, strain)):
         row = dict(axial_strain=float(level))
         for q in ("qp", "ev"):
             ms = np.array([r[f"ms_{q}"][i] for r in runs])
-            ms = ms[np.isfinite(ms)]
-            dem = np.array([r[f"dem_{q}"][i] for r in runs])
-            n, se_dem = len(ms), dem.std(ddof=1) / np.sqrt(len(dem))
+            reached = np.isfinite(ms)  # the same packings in both ensembles
+            ms, dem = ms[reached], np.array([r[f"dem_{q}"][i] for r in runs])[reached]
+            n = len(ms)
+            se_dem = dem.std(ddof=1) / np.sqrt(n) if n > 1 else np.nan
             sd_ms = ms.std(ddof=1) if n > 1 else np.nan
             row.update({f"{q}_multiscale_mean": ms.mean() if n else np.nan,
                         f"{q}_multiscale_se": sd_ms / np.sqrt(n) if n else np.nan,
-                        f"{q}_dem_mean": dem.mean(), f"{q}_dem_se": se_dem,
-                        f"{q}_multiscale_sd": sd_ms, f"{q}_dem_sd": dem.std(ddof=1),
-                        f"{q}_inside_2se": int(n > 0 and abs(ms.mean() - dem.mean()) <= 2 * se_dem)})
-        row["multiscale_runs"] = n
+                        f"{q}_dem_mean": dem.mean() if n else np.nan, f"{q}_dem_se": se_dem,
+                        f"{q}_multiscale_sd": sd_ms, f"{q}_dem_sd": dem.std(ddof=1) if n > 1 else np.nan,
+                        f"{q}_inside_2se": int(n > 1 and abs(ms.mean() - dem.mean()) <= 2 * se_dem),
+                        f"{q}_runs": n})
         row["qp_mean_difference_pct"] = 100 * (row["qp_multiscale_mean"] / row["qp_dem_mean"] - 1)
         row["qp_sd_difference_pct"] = 100 * (row["qp_multiscale_sd"] - row["qp_dem_sd"]) / row["qp_dem_mean"]
         rows.append(row)
     return rows
+
+
+def seed_deviations(rows):
+    """Per packing (rows of the runs CSV): its exit status and the q/p RMS deviation of the single element from its
+    pure-DEM test at the 0.5 % levels, to its pure-DEM peak level + 1 % and over all its levels (relative to the
+    pure-DEM RMS over the same levels; coarser than the demo's own, which takes every row)."""
+    out = []
+    for seed in sorted({int(r["seed"]) for r in rows}):
+        mine = [r for r in rows if int(r["seed"]) == seed and np.isfinite(float(r["qp_multiscale"]))]
+        e = np.array([float(r["axial_strain"]) for r in mine])
+        ms, dem = (np.array([float(r[k]) for r in mine]) for k in ("qp_multiscale", "qp_dem"))
+        peak = e[np.argmax(dem)]
+
+        def rms(keep):
+            return float(np.sqrt(np.mean((ms[keep] - dem[keep]) ** 2) / np.mean(dem[keep] ** 2)))
+        out.append(dict(seed=seed, exit=int(float(mine[0].get("exit", 0) or 0)), dem_peak_level=float(peak),
+                        qp_rms_to_peak_plus_1=rms(e <= peak + 0.01 + 1e-9), qp_rms_all_levels=rms(e > 0)))
+    return out
 
 
 def plot(rows, path, dim=2, bonded=0.0):
@@ -172,6 +195,11 @@ def main():
             r["seeds"], r["options"] = args.seeds, args.options
         write_rows(f"{name}.csv", rows)
         write_rows(f"{name}_runs.csv", per_seed)
+    seeds = seed_deviations(read_rows(f"{name}_runs.csv"))
+    write_rows(f"{name}_seeds.csv", seeds)
+    for r in seeds:
+        print(f"seed {r['seed']}: exit {r['exit']}, q/p RMS at the levels to the peak + 1 % "
+              f"{100 * r['qp_rms_to_peak_plus_1']:.2f} %, all {100 * r['qp_rms_all_levels']:.2f} %")
     rows = read_rows(f"{name}.csv")
     for r in rows:
         print(f"{100 * r['axial_strain']:4.1f} %: q/p {r['qp_multiscale_mean']:.4f} vs {r['qp_dem_mean']:.4f} "

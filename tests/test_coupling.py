@@ -243,7 +243,7 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
              "2e-3", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
     if dim == 2:  # --continuation off: every iteration restarts the RVEs from their converged states (as every
-        # step's first evaluation does in the runs above: each farm's restarts are compared there too)
+        # step's first evaluation does in the runs above), and each farm's restarts against the fork workers
         demo("single_element.py", tmp_path / "fork-off", *size, "--strain-per-step", "2e-3", "--no-reference",
              "--no-micro", "--checkpoint-every", "0", "--continuation", "off")
         off = read_csv(tmp_path / "fork-off" / "response.csv")
@@ -252,6 +252,14 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
         # point; the restore trials and yade-batch jobs run it from the converged states (the same answers)
         assert np.all(runs["fork"]["dem_work"][1:] < 0.7 * off["dem_work"][1:])
         assert not np.allclose(off["sxx"], runs["fork"]["sxx"], rtol=1e-9)  # another path: the comparison can fail
+        for name, opts in (("batch-off", ["--backend", "batch"]), ("restore-off", ["--trials", "restore"])):
+            # every iteration of the step a restart (one step: yade-batch costs about 10 s an iteration)
+            demo("single_element.py", tmp_path / name, *size, "--steps", "1", "--strain-per-step", "2e-3",
+                 "--no-reference", "--no-micro", "--checkpoint-every", "0", "--continuation", "off", *opts)
+            other = read_csv(tmp_path / name / "response.csv")
+            for col in other:
+                if col != "wall_seconds":
+                    assert np.allclose(off[col][:2], other[col], rtol=1e-9, atol=1e-12, equal_nan=True), (name, col)
     for other in ("batch", "restore"):
         tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
         for col in runs["fork"]:  # (continued: only the fork workers save DEM work)
