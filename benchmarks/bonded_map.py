@@ -13,7 +13,8 @@ for the single element, N = 400, S = 2e7: 3 %; the specimen's band takes it from
 Two cells run at once, one worker each.  Results are written after every cell, so an interrupted map keeps
 its cells (``--resume`` skips those already in the CSV).
 
-Writes benchmarks/results/bonded_map.csv and bonded_map.png.
+Writes benchmarks/results/bonded_map.csv and bonded_map.png (with the single element's bonded cells run at rtol
+1e-3, bonded_map_rtol1e-3.csv, before the bonded default).
 Usage: scripts/py benchmarks/bonded_map.py [--strengths 0 5e6 2e7 5e7] [--steps 1e-3 5e-4 2.5e-4]
        [--particles 100 400] [--demos single_element biaxial] [--resume] [--plot-only]
 """
@@ -30,6 +31,8 @@ from runner import RESULTS, read_rows, write_rows
 
 STRAIN = 0.04
 DEMOS = {"single_element": ("single_element.py", []), "biaxial": ("biaxial.py", ["--mesh", "2", "4"])}
+# the single element's bonded cells run at rtol 1e-3, before the bonded default (drawn below the others)
+EARLIER, EARLIER_CSV = "single_element_at_rtol_1e-3", "bonded_map_rtol1e-3.csv"
 
 
 def cell(demo, strength, step, particles, work):
@@ -48,7 +51,7 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from yade_rve.file_io import save_figure
-    demos = [d for d in DEMOS if any(r["demo"] == d for r in rows)]
+    demos = [d for d in [*DEMOS, EARLIER] if any(r["demo"] == d for r in rows)]
     sizes = sorted({int(r["particles"]) for r in rows})
     strengths = sorted({float(r["strength"]) for r in rows})
     steps = sorted({float(r["load_step"]) for r in rows}, reverse=True)
@@ -107,7 +110,9 @@ def main():
                     write_rows("bonded_map.csv", rows)
                     print(bonded_runs.line(row), flush=True)
             list(pool.map(one, todo))
-    plot(rows, os.path.join(RESULTS, "bonded_map.png"))
+    earlier = [dict(r, demo=EARLIER) for r in read_rows(EARLIER_CSV)] if os.path.exists(
+        os.path.join(RESULTS, EARLIER_CSV)) else []
+    plot(rows + earlier, os.path.join(RESULTS, "bonded_map.png"))
 
 
 if __name__ == "__main__":

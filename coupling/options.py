@@ -70,7 +70,7 @@ def given_options(argv):
     return {a[2:].split("=", 1)[0].replace("-", "_") for a in argv if a.startswith("--")}
 
 
-BONDED_RTOL = 1e-2  # the --rtol default with bonded RVEs (below it a breakage step has no root: docs/demos.md)
+BONDED_RTOL = 1e-2  # the --rtol default with bonded RVEs (below it the breakage step measured had no root)
 
 
 def bonded(material):
