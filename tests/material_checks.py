@@ -43,6 +43,11 @@ def main(work):
                   friction=O.materials[0].frictionAngle, tan_friction=contacts[0].phys.tangensOfFrictionAngle,
                   damping=newton.damping, law=type(law).__name__,
                   summary_parameters=json.load(open(path[:-8] + ".json"))["parameters"])
+    from yade_rve.homogenise import intact_bonds
+    result["intact_bonds"] = intact_bonds()
+    for i in contacts[:5]:  # five bonds broken by hand: the count must follow
+        i.phys.cohesionBroken = True
+    result["intact_bonds_after_five_broken"] = intact_bonds()
     print("RESULT " + json.dumps(result))
 
 

@@ -55,6 +55,7 @@ def test_prepared_contacts_follow_the_parameters(tmp_path):
     out = run_py(ROOT / "tests" / "material_checks.py", tmp_path, timeout=300)
     r = json.loads([l for l in out.splitlines() if l.startswith("RESULT ")][-1][7:])
     assert r["contacts"] > 60 and r["bonded"] == r["contacts"]
+    assert r["intact_bonds"] == r["contacts"] and r["intact_bonds_after_five_broken"] == r["contacts"] - 5
     for key in ("kn", "ks", "kr", "roll", "normal_adhesion", "shear_adhesion"):
         assert r[key] < 1e-9, key
     assert r["friction"] == 0.4 and abs(r["tan_friction"] - math.tan(0.4)) < 1e-12 and r["damping"] == 0.2
