@@ -22,19 +22,13 @@ import tempfile
 import numpy as np
 
 import bonded_runs
+from ensemble import at_levels, levels
 from runner import read_rows, write_figure, write_rows
 
 STRENGTH = 2e7
 COMMAND = ["--mesh", "4", "8", "--particles", "400", "--steps", "40"]
-LEVELS = np.round(np.arange(0.005, 0.0501, 0.005), 4)
-
-
-def at_levels(rows):
-    """q/p of a response (multiscale or reference) interpolated at the axial strains LEVELS (NaN beyond)."""
-    ea = -np.asarray(rows["axial_strain"])
-    order = np.argsort(ea)
-    qp = np.interp(LEVELS, ea[order], np.asarray(rows["q"] / rows["p"])[order])
-    return np.where(LEVELS <= ea.max() + 1e-9, qp, np.nan)
+STRAIN = 0.05
+LEVELS = levels(2, STRAIN)
 
 
 def band_ratio(out):
@@ -68,7 +62,7 @@ def run_seed(seed, work, done=None):
     if os.path.exists(os.path.join(out, "reference.csv")):
         ms, ref = read_csv(os.path.join(out, "response.csv")), read_csv(os.path.join(out, "reference.csv"))
         levels = [dict(seed=seed, axial_strain=float(e), specimen_qp=float(a), dem_qp=float(b))
-                  for e, a, b in zip(LEVELS, at_levels(ms), at_levels(ref))]
+                  for e, a, b in zip(LEVELS, *(at_levels(d, d["q"] / d["p"], 2, STRAIN) for d in (ms, ref)))]
     return row, levels
 
 

@@ -21,7 +21,6 @@ determines it better.  Per step: the bonds broken in it and the Eq. 5 tangent of
 Writes benchmarks/results/bonded_breakage.csv (per variant) and bonded_breakage_replay.csv (per load step).
 Usage: scripts/py benchmarks/bonded_breakage.py [--variants NAME ...]   (about 25 min for all)
 """
-import json
 import os
 import tempfile
 
@@ -61,18 +60,14 @@ def replay(out):
     and lateral stress (Pa), the replay's intact bonds after the step and broken in it, and the Eq. 5 tangent of
     the step's start against the step's answer: tangent_error |D de - ds| / |ds| and tangent_over_secant
     (ds . D de) / |ds|^2 (1: the tangent foresaw the step; above 1: it was stiffer than the RVE's secant)."""
-    from yade_rve.file_io import read_csv
     from yade_rve.homogenise import intact_bonds
     from yade_rve.rve import RVE
-    config = json.load(open(os.path.join(out, "config.json")))
-    ms = read_csv(os.path.join(out, "response.csv"))
-    rate = config["options"]["dem_strain_rate"]
-    rve, perturbed = (RVE(config["rve"], strain_per_step=rate, own_scene=True) for _ in range(2))
+    ms, state, rate, steps = bonded_runs.converged_path(out)
+    rve, perturbed = (RVE(state, strain_per_step=rate, own_scene=True) for _ in range(2))
     s_prev, D_prev = rve.converged_response()
     bonds_prev = intact_bonds()
-    ex, ey, rows = ms["lateral_strain"], ms["axial_strain"], []
-    for k in range(1, len(ex)):
-        dx, dy = (1 + ex[k]) / (1 + ex[k - 1]) - 1, (1 + ey[k]) / (1 + ey[k - 1]) - 1
+    rows = []
+    for k, (dx, dy) in enumerate(steps, start=1):
         s, D, _ = rve.apply(np.diag([dx, dy]))
         bonds = intact_bonds()
         rve.commit()
@@ -80,7 +75,7 @@ def replay(out):
         perturbed.commit()
         ds, predicted = s - s_prev, D_prev @ np.array([dx, dy, 0.0])
         qp = lambda a: abs(a[0] - a[1]) / (-(a[0] + a[1]) / 2)  # noqa: E731
-        rows.append(dict(axial_strain=float(-ey[k]), replay_qp=qp(s), replay_sxx=float(s[0]),
+        rows.append(dict(axial_strain=float(-ms["axial_strain"][k]), replay_qp=qp(s), replay_sxx=float(s[0]),
                          perturbed_qp=qp(sp), perturbed_sxx=float(sp[0]),
                          multiscale_qp=float(ms["q"][k] / ms["p"][k]), multiscale_sxx=float(ms["sxx"][k]),
                          intact_bonds=bonds, bonds_broken=bonds_prev - bonds,

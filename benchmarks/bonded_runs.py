@@ -81,6 +81,17 @@ def summary(out, returncode, stdout):
     return row
 
 
+def converged_path(out):
+    """The run in ``out``: its response rows, its RVE file, its DEM rate, and per converged step k >= 1 the cell's
+    (lateral, axial) stretch increments (1 + e_k) / (1 + e_k-1) - 1 (tension positive), as a restart applies them."""
+    from yade_rve.file_io import read_csv
+    config = json.load(open(os.path.join(out, "config.json")))
+    ms = read_csv(os.path.join(out, "response.csv"))
+    ex, ey = ms["lateral_strain"], ms["axial_strain"]
+    steps = [((1 + ex[k]) / (1 + ex[k - 1]) - 1, (1 + ey[k]) / (1 + ey[k - 1]) - 1) for k in range(1, len(ex))]
+    return ms, config["rve"], config["options"]["dem_strain_rate"], steps
+
+
 def line(row):
     """``row`` as one printed line."""
     return ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items())

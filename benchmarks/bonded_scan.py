@@ -37,17 +37,13 @@ def replayed(out, upto, twin=False):
     them), and per step its lateral stress (Pa) and intact bonds.  ``twin``: each converged state restored from
     its scene string before the next step (as restore trials do; a restored copy is the state to round-off,
     about 1e-14), instead of continued in memory."""
-    from yade_rve.file_io import read_csv
     from yade_rve.homogenise import intact_bonds
     from yade_rve.rve import RVE
-    config = json.load(open(os.path.join(out, "config.json")))
-    ms = read_csv(os.path.join(out, "response.csv"))
-    rate = config["options"]["dem_strain_rate"]
-    rve = RVE(config["rve"], strain_per_step=rate, own_scene=True)
-    ex, ey, path = ms["lateral_strain"], ms["axial_strain"], []
-    for k in range(1, upto + 1):
-        s, _, _ = rve.apply(np.diag([(1 + ex[k]) / (1 + ex[k - 1]) - 1, (1 + ey[k]) / (1 + ey[k - 1]) - 1]))
-        path.append((float(-ey[k]), float(s[0]), intact_bonds()))
+    ms, state, rate, steps = bonded_runs.converged_path(out)
+    rve, path = RVE(state, strain_per_step=rate, own_scene=True), []
+    for k, (dx, dy) in enumerate(steps[:upto], start=1):
+        s, _, _ = rve.apply(np.diag([dx, dy]))
+        path.append((float(-ms["axial_strain"][k]), float(s[0]), intact_bonds()))
         rve.commit()
         if twin:
             rve.revert()  # (the next apply restores the converged state from its string)
