@@ -12,8 +12,8 @@ range the other packings' specimens span (widened by their standard deviation), 
 
 Writes benchmarks/results/bonded_biaxial_ensemble.csv (per strain level: the ensemble), _runs.csv (per seed),
 _levels.csv (per seed and strain level) and bonded_biaxial_ensemble.png.
-Usage: scripts/py benchmarks/bonded_biaxial_ensemble.py [--seeds 3] [--reuse SEED=DIR ...] [--plot-only]
-       (about 8 min a packing)
+Usage: scripts/py benchmarks/bonded_biaxial_ensemble.py [--seeds 3] [--reuse SEED=DIR ...] [--keep] [--work DIR]
+       [--plot-only]  (about 8 min a packing; --keep: packings already in the committed CSVs are not run again)
 """
 import argparse
 import os
@@ -68,7 +68,7 @@ def run_seed(seed, work, done=None):
 
 def summarise(runs, rows):
     """Per strain level: the specimens' mean and standard deviation, the pure-DEM mean, and per seed whether its
-    specimen lies within the others' range widened by their standard deviation."""
+    specimen lies within the others' range widened by their standard deviation, and within their mean +- 2 SD."""
     seeds = sorted({int(r["seed"]) for r in rows})
     peak = max(float(r.get("multiscale_peak_strain") or 0) for r in runs)
     out = []
@@ -83,6 +83,7 @@ def summarise(runs, rows):
             others = np.delete(sp, i)
             w = others.std(ddof=1) if len(others) > 1 else 0.0
             level[f"seed{s}_within_others"] = bool(others.min() - w <= sp[i] <= others.max() + w)
+            level[f"seed{s}_within_2sd"] = bool(abs(sp[i] - others.mean()) <= 2 * w)
         out.append(level)
     return out
 
@@ -111,14 +112,21 @@ def main():
     ap.add_argument("--plot-only", action="store_true")
     ap.add_argument("--reuse", nargs="*", default=[], metavar="SEED=DIR",
                     help="take packing SEED from the folder DIR of the same command run before")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep the packings the committed CSVs hold and run only the others")
+    ap.add_argument("--work", help="folder for the runs (kept); default a temporary one")
     args = ap.parse_args()
     reuse = {int(k): v for k, v in (r.split("=", 1) for r in args.reuse)}
     if args.plot_only:
         runs, rows = read_rows("bonded_biaxial_ensemble_runs.csv"), read_rows("bonded_biaxial_ensemble_levels.csv")
     else:
         runs, rows = [], []
-        with tempfile.TemporaryDirectory() as work:
-            for seed in range(1, args.seeds + 1):
+        if args.keep:
+            runs, rows = read_rows("bonded_biaxial_ensemble_runs.csv"), read_rows("bonded_biaxial_ensemble_levels.csv")
+        kept = {int(r["seed"]) for r in runs}
+        with tempfile.TemporaryDirectory() as scratch:
+            work = args.work or scratch
+            for seed in (s for s in range(1, args.seeds + 1) if s not in kept):
                 run, levels = run_seed(seed, work, reuse.get(seed))
                 runs.append(run)
                 rows += levels

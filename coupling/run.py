@@ -157,12 +157,14 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
         if not np.isfinite(getattr(solver, "time", 0.0)):  # a u-p checkpoint from before the time was kept
             solver.time = float(rows[-1].get("time", np.nan))
         specimen.restore(rows, acc_dev)
+        solver.shows_bonds = bool(history) and "intact_bonds" in history[0][2]
     else:
         first, history = 0, []
         acc_dev = solver.acc_dev
         micro0 = initial_micro(initial_rves["states"], solver.q.gps)
         solver.set_micro(micro0)
-        mean0 = {k: solver.gauss_mean(micro0[k]) for k in MEAN_MICRO}
+        solver.shows_bonds = shows_bonds(micro0, comm)
+        mean0 = mean_micro(solver, micro0)
         rows = [dict(step=0, **specimen.response(solver), iterations=0, dem_work=0.0, residual=0.0, floor=float("nan"),
                      correction=0.0, cuts=0, wall_seconds=0.0, **mean0)]
         specimen.accepted(solver, rows[0], acc_dev)
@@ -206,8 +208,7 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
             resp = specimen.response(solver)
             row = dict(step=k, **resp, iterations=rep.iterations, dem_work=rep.dem_work, residual=rep.residual,
                        floor=rep.floor, correction=rep.correction, cuts=rep.cuts, wall_seconds=time.perf_counter() - t0)
-            for key in MEAN_MICRO:
-                row[key] = solver.gauss_mean(micro[key])
+            row.update(mean_micro(solver, micro))
             specimen.accepted(solver, row, acc_dev)
             rows.append(row)
             for observer in observers:
@@ -374,6 +375,21 @@ def gauss_point_rves(gps, files, rves, zones, specimen):
         if inside:
             states.update(field_states(inside, zones[name], rves.regions[name].assignment_seed))
     return states
+
+
+def shows_bonds(micro, comm):
+    """True if any Gauss point's RVE (on any rank) holds a cohesive bond in the initial micro state ``micro``: the
+    run's fields and response then carry the intact bonds (intact_bonds) at every step."""
+    return comm.allreduce(float(np.max(micro["bonds"], initial=0.0)), op=MPI.MAX) > 0
+
+
+def mean_micro(solver, micro):
+    """The response's columns of the micro state ``micro``: the Gauss-point means of MEAN_MICRO, and with bonded
+    RVEs intact_bonds (bonds per RVE)."""
+    out = {k: solver.gauss_mean(micro[k]) for k in MEAN_MICRO}
+    if getattr(solver, "shows_bonds", False):
+        out["intact_bonds"] = solver.gauss_mean(micro["bonds"])
+    return out
 
 
 def initial_micro(states, gps):

@@ -112,9 +112,12 @@ def rve_summary(path):
     ``yade_rve prepare`` wrote beside it, or, for a scene made elsewhere, one computed once by ``yade_rve
     summary`` into the cache (keyed by the file's SHA-256; about a second)."""
     import hashlib
+    from yade_rve.exchange import MICRO_KEYS
     beside = str(path)[: -len(".xml.bz2")] + ".json"
     if os.path.exists(beside):
-        return json.load(open(beside))
+        found = json.load(open(beside))
+        if all(k in found for k in MICRO_KEYS):  # (else one written before a micro key was added: computed again)
+            return found
     with open(path, "rb") as f:
         digest = hashlib.sha256(f.read()).hexdigest()
     cached = os.path.join(cache_dir(), "summaries", digest + ".json")

@@ -122,7 +122,8 @@ class MultiscaleSolver(Measures):
         self.msh.geometry.x[:] = data["x"]
         self.stress_conv, self.tangent_conv = data["stress"], data["tangent"]
         self.set_material(self.stress_conv, self.tangent_conv)
-        self.set_micro({n: data[f"micro_{n}"] for n in MICRO_KEYS})
+        zero = np.zeros(len(self.q.gps))  # (a key a checkpoint from before it was added lacks)
+        self.set_micro({n: data.get(f"micro_{n}", zero) for n in MICRO_KEYS})
         self.restore_arrays(data)
         self.frac_prev = float(data["frac_prev"])
         self.relaxation_prev = float(data.get("relaxation_prev", 1.0))  # (a checkpoint before it was kept: 1)

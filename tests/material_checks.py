@@ -2,6 +2,8 @@
 
 Prepares a 60-disc RVE of a non-default cohesive-rolling material and measures its contacts against the
 closed forms of yade_rve.materials; prints one RESULT json.  Usage: material_checks.py WORKDIR
+``material_checks.py --bonds FILE ...``: the intact bonds of each saved scene, counted here from the contacts
+(RESULT json {file: count}).
 """
 import json
 import os
@@ -51,5 +53,17 @@ def main(work):
     print("RESULT " + json.dumps(result))
 
 
+def bonds(files):
+    """{file: real contacts with an intact bond} of the saved scenes ``files``."""
+    counts = {}
+    for f in files:
+        O.load(f)
+        counts[f] = sum(1 for i in O.interactions if i.isReal and not i.phys.cohesionBroken)
+    print("RESULT " + json.dumps(counts))
+
+
 if __name__ == "__main__":
-    main(sys.argv[1])
+    if sys.argv[1] == "--bonds":
+        bonds(sys.argv[2:])
+    else:
+        main(sys.argv[1])

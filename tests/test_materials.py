@@ -109,6 +109,32 @@ def test_demo_refuses_bad_material(tmp_path):
 
 
 @pytest.mark.slow
+def test_bonded_runs_show_where_bonds_break(tmp_path, cache):
+    """A bonded run's fields and response carry the intact bonds: at the start those of the prepared RVE, after
+    three steps to 3 % (past the bonds' strength) the counts of the states it checkpointed, fewer than at the
+    start; all counted again from the saved scenes' contacts (tests/material_checks.py)."""
+    import meshio
+    from coupling.rve_files import prepared_rve
+    weak = {"contact_law": "cohesive-rolling", "normal_cohesion": 5e6, "shear_cohesion": 5e6}
+    path = tmp_path / "weak.json"
+    path.write_text(json.dumps(weak))
+    out = tmp_path / "se"
+    run_py(ROOT / "demos" / "single_element.py", "--out", out, "--particles", 40, "--steps", 3, "--strain-per-step",
+           1e-2, "--material", path, "--no-reference", "--no-micro", "--no-render", "--checkpoint-every", 1)
+    states = sorted((out / "checkpoints" / "step_00003" / "states").glob("rve_0_*.xml.bz2"))
+    rve = prepared_rve(40, 1e5, seed=1, material=weak)
+    printed = run_py(ROOT / "tests" / "material_checks.py", "--bonds", rve, *states, timeout=300)
+    counts = json.loads([l for l in printed.splitlines() if l.startswith("RESULT ")][-1][7:])
+    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
+        reader.read_points_cells()
+        first, last = (reader.read_data(k)[2]["intact_bonds"][0] for k in (0, reader.num_steps - 1))
+    assert first[0] == counts[str(rve)] > 0
+    at_end = np.mean([counts[str(s)] for s in states])
+    assert abs(last[0] - at_end) < 1e-9 and at_end < counts[str(rve)], (last, counts)
+    rows = read_csv(out / "response.csv")
+    assert rows["intact_bonds"][0] == counts[str(rve)] and abs(rows["intact_bonds"][-1] - at_end) < 1e-3 * at_end
+
+
 def test_rolling_resistance_single_element_matches_pure_dem(tmp_path, cache):
     """The coupling carries a contact law with moments (rolling resistance) through the farm's trials:
     one element of 400-disc rolling-resistance RVEs against the pure-DEM biaxial test of the same RVE, to

@@ -38,7 +38,8 @@ TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for ea
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
                   "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_zz", "fabric_yz", "fabric_xz",
-              "fabric_xy", "anisotropy", "rotation", "unbalanced")  # 2D: fabric_zz = fabric_yz = fabric_xz = 0
+              "fabric_xy", "anisotropy", "rotation", "unbalanced", "bonds")  # 2D: fabric_zz = fabric_yz = fabric_xz = 0;
+# bonds: the intact cohesive bonds (0 without cohesion; yade_rve.homogenise.intact_bonds)
 # Voigt order of stresses, strains and tangents, by dimension: (i, j) of each component.  Strains carry
 # engineering shears (gamma_ij = 2 e_ij), so stress . strain is the work per volume.  3D is YADE's own order.
 VOIGT_PAIRS = {2: ((0, 0), (1, 1), (0, 1)), 3: ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))}

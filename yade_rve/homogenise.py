@@ -113,7 +113,7 @@ def micro_state(states=None, dim=None):
     contact-normal fabric tensor; in 2D fabric_zz = fabric_yz = fabric_xz = 0), anisotropy (2 x the
     difference of the fabric's largest and smallest principal values), rotation (mean particle rotation
     since preparation, rad: in 2D the in-plane one, counter-clockwise positive; in 3D the mean rotation
-    angle, positive), unbalanced (YADE's unbalanced force ratio).
+    angle, positive), unbalanced (YADE's unbalanced force ratio), bonds (:func:`intact_bonds`, a count).
     """
     dim = dim or dimension()
     n_real = O.interactions.countReal()
@@ -131,12 +131,15 @@ def micro_state(states=None, dim=None):
         anisotropy=float(2 * (eig[-1] - eig[0])),
         rotation=float(np.mean(rot)) if rot else 0.0,
         unbalanced=float(utils.unbalancedForce()),
+        bonds=float(intact_bonds()),
     )
 
 
 def intact_bonds():
     """The number of real contacts of the scene holding an intact cohesive bond (cohesive-rolling contacts,
-    ``CohFrictPhys.cohesionBroken`` False); 0 with the unbonded law."""
+    ``CohFrictPhys.cohesionBroken`` False); 0 with the unbonded law (without looking at the contacts)."""
+    if not any(getattr(m, "isCohesive", False) for m in O.materials):  # FrictMat, or CohFrictMat without bonds
+        return 0
     return sum(1 for i in O.interactions if i.isReal and getattr(i.phys, "cohesionBroken", True) is False)
 
 

@@ -3,7 +3,7 @@
 * ``response.csv``: one row per converged load step (strains, boundary stresses, p, q, Newton
   iterations, residual, wall seconds, mean micro state);
 * ``fields.xdmf`` + ``.h5``: time series of the displacement (nodal) and cell fields (stress tensor, p,
-  q, void ratio, accumulated deviatoric strain, mean particle rotation, coordination, fabric anisotropy);
+  q, void ratio, accumulated deviatoric strain, mean particle rotation, coordination, fabric anisotropy; intact bonds per RVE where the RVEs are bonded);
 * ``micro/``: force chains and rose diagrams of chosen Gauss points (made by the YADE side).
 """
 import os
@@ -75,6 +75,8 @@ def cell_fields(solver, acc_dev, micro):
              "anisotropy": "fabric_anisotropy"}
     for key, name in names.items():
         out[name] = q.cell_mean(micro[key])
+    if getattr(solver, "shows_bonds", False):  # bonded RVEs (coupling.run.shows_bonds): the intact bonds per RVE
+        out["intact_bonds"] = q.cell_mean(micro["bonds"])
     out.update(solver.extra_fields())
     return out
 
