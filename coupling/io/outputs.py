@@ -3,7 +3,8 @@
 * ``response.csv``: one row per converged load step (strains, boundary stresses, p, q, Newton
   iterations, residual, wall seconds, mean micro state);
 * ``fields.xdmf`` + ``.h5``: time series of the displacement (nodal) and cell fields (stress tensor, p,
-  q, void ratio, accumulated deviatoric strain, mean particle rotation, coordination, fabric anisotropy; intact bonds per RVE where the RVEs are bonded);
+  q, void ratio, accumulated deviatoric strain, mean particle rotation, coordination, fabric anisotropy; with
+  bonded RVEs the intact bonds per RVE);
 * ``micro/``: force chains and rose diagrams of chosen Gauss points (made by the YADE side).
 """
 import os
