@@ -119,8 +119,10 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     ap.add_argument("--workers", type=int, default=None, help="YADE processes per MPI rank (default: cores/ranks)")
     advanced.add_argument("--trials", default="fork", choices=TRIALS,
                     help="persistent backend: each evaluation in a fork of the worker holding the converged "
-                         "RVEs (default; about 2.6 x the workers' memory while it runs), or restoring "
-                         "scene-string copies (about 11 ms more per RVE and evaluation, no copies)")
+                         "RVEs (default; about 2.6 x the workers' memory while it runs), restoring "
+                         "scene-string copies (about 11 ms more per RVE and evaluation, no copies), or compact: "
+                         "every RVE only compressed scene strings, restored and saved at every evaluation (the "
+                         "least memory, for runs larger than the machine's memory; the slowest)")
     ap.add_argument("--rtol", type=float, default=rtol,
                     help=f"relative residual tolerance (with bonded RVEs, --material with a cohesion: at least "
                          f"{BONDED_RTOL:g} unless given)")

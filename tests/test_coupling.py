@@ -231,14 +231,16 @@ def test_fields_xdmf_is_one_dataset_per_step(short_run):
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
 def test_batch_backend_matches_persistent(tmp_path, cache, dim):
-    """yade-batch jobs, persistent workers forking their trials (default) and restoring scene strings agree
+    """yade-batch jobs, persistent workers forking their trials (default), restoring scene strings and holding
+    compact states agree
     (2D discs, two steps; 3D: eight 100-sphere RVEs in one brick, one step, as yade-batch costs about 9 s per
     iteration there).  Restored 3D scenes continue from a copy that differs at round-off, which the 3D
     packing amplifies (measured 3e-8 in the second step): 1e-6 for them."""
     runs = {}
     size = ["--particles", "60", "--steps", "2"] if dim == 2 else ["--dim", "3", "--particles", "100", "--steps", "1",
                                                                     "--rtol", "1e-2"]
-    for name, opts in (("fork", []), ("batch", ["--backend", "batch"]), ("restore", ["--trials", "restore"])):
+    for name, opts in (("fork", []), ("batch", ["--backend", "batch"]), ("restore", ["--trials", "restore"]),
+                       ("compact", ["--trials", "compact"])):
         demo("single_element.py", tmp_path / name, *size, "--strain-per-step",
              "2e-3", "--no-reference", "--no-micro", "--checkpoint-every", "0", *opts)
         runs[name] = read_csv(tmp_path / name / "response.csv")
@@ -260,8 +262,8 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
             for col in other:
                 if col != "wall_seconds":
                     assert np.allclose(off[col][:2], other[col], rtol=1e-9, atol=1e-12, equal_nan=True), (name, col)
-    for other in ("batch", "restore"):
-        tol = 1e-6 if dim == 3 and other == "restore" else 1e-9
+    for other in ("batch", "restore", "compact"):
+        tol = 1e-6 if dim == 3 and other in ("restore", "compact") else 1e-9
         for col in runs["fork"]:  # (continued: only the fork workers save DEM work)
             if col not in ("wall_seconds", "dem_work"):
                 assert np.allclose(runs["fork"][col], runs[other][col], rtol=tol, atol=1e-12, equal_nan=True), \

@@ -34,7 +34,7 @@ import struct
 import numpy as np
 
 TAIL = 0.25  # default part of an evaluation's DEM steps that a continued evaluation runs again (RVE.begin)
-TRIALS = ("fork", "restore")  # how a persistent worker restarts its RVEs for each evaluation (see worker)
+TRIALS = ("fork", "restore", "compact")  # how a persistent worker restarts its RVEs for each evaluation (worker)
 STEP_INFO_KEYS = ("dem_steps", "dem_seconds", "stepping_seconds", "restore_seconds", "relax_steps", "unbalanced",
                   "increment_error")
 MICRO_KEYS = ("void_ratio", "coordination", "fabric_xx", "fabric_yy", "fabric_zz", "fabric_yz", "fabric_xz",

@@ -38,11 +38,16 @@ class RVE:
     commit() then costs nothing, and apply() may only be called while the scene
     is still the converged state -- the persistent worker guarantees that by
     running every evaluation in a fork of itself (:mod:`yade_rve.worker`).
+    ``compact=True`` (no scene of its own): the converged state and the trial are kept only as compressed scene
+    strings (:func:`packed`), materialised in the process's active scene for each evaluation (the worker's
+    ``--trials compact``: the least memory, a restore and a serialisation per evaluation).
     """
 
     def __init__(self, state, strain_per_step=1e-5, relax_tol=None, relax_max_steps=20000,
-                 own_scene=False, tangent="eq5", perturbation=1e-4, snapshots=True, tail=TAIL):
-        self._scene = None
+                 own_scene=False, tangent="eq5", perturbation=1e-4, snapshots=True, tail=TAIL, compact=False):
+        self._scene, self._compact, self._trial_state = None, bool(compact), None
+        if compact and own_scene:
+            raise ValueError("a compact RVE has no scene of its own")
         if own_scene:  # a scene of its own in this process, so trials of several RVEs coexist
             self._scene = O.addScene()
             O.switchToScene(self._scene)
@@ -53,7 +58,12 @@ class RVE:
         self._snapshots = bool(snapshots) or not own_scene
         self._states = None  # the discs' State objects of the scene, while it is not replaced
         self._spin = None    # cell spin (rad/s, 3-vector) still on the particles after the last deformation
-        if is_scene_string(state):
+        if compact:
+            if not is_scene_string(state):
+                from .scene_strings import scene_string
+                state = scene_string(state)
+            self._converged, self.dim = _compact_input(state, self._load_string)
+        elif is_scene_string(state):
             if own_scene:
                 self._load_string(state)
                 if settle_cell_rate() and self._snapshots:
@@ -65,9 +75,9 @@ class RVE:
                 print(f"RVE {state}: its cell had a pending velocity gradient ({pending:.3g} /s), consumed by "
                       "one DEM step", file=sys.stderr, flush=True)
             state = O.sceneToString() if self._snapshots else None
-        self.dim = homogenise.dimension()
-        # without snapshots the scene itself is the converged state (see ``snapshots``)
-        self._converged = state if self._snapshots else None
+        if not compact:  # without snapshots the scene itself is the converged state (see ``snapshots``)
+            self.dim = homogenise.dimension()
+            self._converged = state if self._snapshots else None
         self.strain_per_step = float(strain_per_step)
         self.relax_tol = relax_tol
         self.relax_max_steps = int(relax_max_steps)
@@ -195,6 +205,9 @@ class RVE:
                     increment_error=err)
         assert set(info) == set(STEP_INFO_KEYS)
         self._has_trial, self._micro = True, None
+        if self._compact:  # the next RVE's evaluation replaces the scene: keep the trial, settled, as a string
+            self.settle()
+            self._trial_state = packed(O.sceneToString())
         return stress, tangent, info
 
     def commit(self):
@@ -202,7 +215,10 @@ class RVE:
         if not self._has_trial:
             raise RuntimeError("commit() without a trial: call apply() first")
         micro = self.settle()
-        self._converged = O.sceneToString() if self._snapshots else None
+        if self._compact:
+            self._converged, self._trial_state = self._trial_state, None
+        else:
+            self._converged = O.sceneToString() if self._snapshots else None
         self._has_trial, self._micro = False, None
         self._stage, self._at_branch, self._first_dH = None, False, None
         # in its own scene, the committed trial is the converged state: the next apply() continues it in
@@ -217,6 +233,8 @@ class RVE:
         The persistent worker calls it while the coupling decides whether the trial is kept."""
         if not self._has_trial:
             raise RuntimeError("no trial: call apply() first")
+        if self._compact and self._micro is not None:
+            return self._micro  # settled when the trial was kept (the scene may hold another RVE now)
         self._activate()
         self._stop_spin()
         if self._micro is None:
@@ -225,7 +243,7 @@ class RVE:
 
     def revert(self):
         """Discard the trial; the next apply() starts from the converged state again."""
-        self._has_trial, self._micro = False, None
+        self._has_trial, self._micro, self._trial_state = False, None, None
         self._stage, self._at_branch, self._first_dH = None, False, None
         self._pristine = False
 
@@ -240,14 +258,14 @@ class RVE:
         """Put the converged state into the (active) scene unless it is already there."""
         self._activate()
         if not self._pristine:
-            self._load_string(self._snapshot())
+            self._load_string(unpacked(self._snapshot()) if self._compact else self._snapshot())
         self._pristine = self._scene is not None
 
     @property
     def converged_state(self):
         """The converged scene as a string (for shipping or checkpointing)."""
         if self._converged is not None:
-            return self._converged
+            return unpacked(self._converged) if self._compact else self._converged
         self._restore()
         return O.sceneToString()
 
@@ -263,6 +281,35 @@ class RVE:
         (Eq. 5 whatever ``tangent`` says: a perturbation would step the converged state.)"""
         self._restore()
         return homogenise.stress_and_tangent(self.dim)
+
+
+_compact_inputs = {}  # id of a scene string -> (that string, its packed form, its dimension)
+
+
+def _compact_input(state, load):
+    """(packed form, dimension) of the scene string ``state`` that compact RVEs start from; ``load`` puts a
+    scene string into the active scene.  The same string (a worker's identical RVEs) is loaded and packed once,
+    and its RVEs share the packed bytes until their first commit."""
+    known = _compact_inputs.get(id(state))
+    if known is not None and known[0] is state:
+        return known[1], known[2]
+    load(state)  # (a prepared or committed state has no cell rate pending: settle_cell_rate)
+    out = (state, packed(state), homogenise.dimension())
+    if len(_compact_inputs) < 64:  # (the few files a worker's RVEs come from)
+        _compact_inputs[id(state)] = out
+    return out[1], out[2]
+
+
+def packed(state):
+    """The scene string ``state`` compressed (zlib level 1: about half its size in 2D and 3D)."""
+    import zlib
+    return zlib.compress(state, 1)
+
+
+def unpacked(state):
+    """The scene string of a :func:`packed` one."""
+    import zlib
+    return zlib.decompress(state)
 
 
 def trial_tangent(rve):

@@ -29,6 +29,10 @@ How a Newton iteration restarts every RVE from its converged state (procedure II
 * ``--trials restore``: one process; each RVE keeps a scene-string copy of its
   converged state (``O.sceneToString()`` at commit) and restores it before any
   evaluation after the first.
+
+* ``--trials compact``: one process and one scene; each RVE is only its converged state and its last trial as
+  compressed scene strings (RVE ``compact``), restored into the scene for every evaluation and its trial
+  serialised after it: the least memory (no live scene per RVE), the most time per evaluation.
 """
 import ctypes
 import os
@@ -203,7 +207,7 @@ def serve(trials="fork"):
         raise ValueError(f"trials must be one of {exchange.TRIALS}, got {trials!r}")
     if trials == "fork" and not _anchor():
         trials = "restore"
-    fork = trials == "fork"
+    fork, compact = trials == "fork", trials == "compact"
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # anything printed (YADE, warnings) goes to the log, not into the exchange
     inp = os.fdopen(os.dup(0), "rb", buffering=0)  # unbuffered: a forked successor reads on from here
@@ -224,8 +228,8 @@ def serve(trials="fork"):
                     strings[state] = scene_string(state)
                 state = strings[state]
             rves[gp] = RVE(state, strain_per_step=req["strain_per_step"], relax_tol=req["relax_tol"],
-                           own_scene=True, tangent=req["tangent"], snapshots=not fork,
-                           tail=req["tail"] or exchange.TAIL)
+                           own_scene=not compact, tangent=req["tangent"], snapshots=not fork,
+                           tail=req["tail"] or exchange.TAIL, compact=compact)
         branching[0] = fork and req["tail"] is not None
         print(f"loaded {len(req['rves'])} RVEs ({len(strings)} files) in {time.perf_counter() - t0:.2f} s",
               file=sys.stderr, flush=True)

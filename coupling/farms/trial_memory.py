@@ -85,6 +85,7 @@ def check_trials(farm, comm):
             print(f"error: the RVE trials need about {_size(need)} more on this node while an evaluation runs "
                   f"({copies} copies of {COPY_SHARE:g} x the {_size(held)} the workers hold), but {_size(avail)} "
                   "is available: the run would be killed at its first evaluation. Use --trials restore (no "
-                  "copies; about 11 ms more per RVE and evaluation), fewer RVEs, or more nodes (mpirun); "
+                  "copies; about 11 ms more per RVE and evaluation), --trials compact (no live scene per RVE; "
+                  "slower still), fewer RVEs, or more nodes (mpirun); "
                   "FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes", file=sys.stderr, flush=True)
         raise SystemExit(2)
