@@ -11,12 +11,13 @@ costs, trials included; the intercept is what the run needs besides its RVEs (Py
 imports in each worker).  A first run of the smaller mesh prepares the RVE (cached) and compiles the forms,
 outside the measurement.
 
-Writes benchmarks/results/memory_per_rve.csv (one row per run) and memory_per_rve_summary.csv (per case:
-slope and intercept).
+Writes benchmarks/results/memory_per_rve.csv (one row per run) and memory_per_rve_summary.csv (per case and
+trials: slope and intercept); the rows of other cases and trials already there are kept.
 
-Usage: scripts/py benchmarks/memory_per_rve.py [CASE ...]   (cases: triaxial_1000, biaxial_400; about 10 min
-       for both on 2 cores, 6 GB at most)
+Usage: scripts/py benchmarks/memory_per_rve.py [CASE ...] [--trials fork|restore|compact ...]   (cases:
+       triaxial_1000, biaxial_400; the default trials fork; about 10 min for both on 2 cores, 6 GB at most)
 """
+import argparse
 import os
 import subprocess
 import sys
@@ -26,7 +27,7 @@ import time
 
 from coupling.farms.trial_memory import rollup_mb
 from coupling.farms.workers import process_tree
-from runner import PY, ROOT, write_rows
+from runner import PY, RESULTS, ROOT, read_rows, write_rows
 
 # case: (demo, options, the two meshes (their RVE counts))
 CASES = {
@@ -56,30 +57,42 @@ def peak_of(cmd):
     return peak[0], most[0], time.perf_counter() - t0
 
 
-def main(cases):
+def main(cases, trials):
     rows, summary = [], []
     for case in cases:
         demo, opts, meshes = CASES[case]
-        measured = []
-        for i, (mesh, rves) in enumerate(meshes):
-            with tempfile.TemporaryDirectory() as tmp:
-                cmd = [PY, os.path.join(ROOT, "demos", f"{demo}.py"), "--out", os.path.join(tmp, "o"), "--overwrite",
-                       *opts, *mesh, "--no-reference"]
-                if i == 0:  # the RVE prepared (cached) and the forms compiled before anything is measured
-                    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-                peak, most, seconds = peak_of(cmd)
-            measured.append((rves, peak))
-            rows.append(dict(case=case, rves=rves, peak_pss_mb=peak, processes=most, seconds=seconds,
-                             peak_mb_per_rve=peak / rves))
-            print(f"{case}: {rves} RVEs, peak {peak:.0f} MB over {most} processes ({peak / rves:.2f} MB per RVE), "
-                  f"{seconds:.0f} s", flush=True)
-        (na, pa), (nb, pb) = measured
-        slope = (pb - pa) / (nb - na)
-        summary.append(dict(case=case, slope_mb_per_rve=slope, intercept_mb=pa - slope * na))
-        print(f"{case}: {slope:.2f} MB per further RVE, {pa - slope * na:.0f} MB besides the RVEs", flush=True)
-    write_rows("memory_per_rve.csv", rows)
-    write_rows("memory_per_rve_summary.csv", summary)
+        for how in trials:
+            measured = []
+            for i, (mesh, rves) in enumerate(meshes):
+                with tempfile.TemporaryDirectory() as tmp:
+                    cmd = [PY, os.path.join(ROOT, "demos", f"{demo}.py"), "--out", os.path.join(tmp, "o"),
+                           "--overwrite", *opts, *mesh, "--no-reference", "--trials", how]
+                    if i == 0:  # the RVE prepared (cached) and the forms compiled before anything is measured
+                        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+                    peak, most, seconds = peak_of(cmd)
+                measured.append((rves, peak))
+                rows.append(dict(case=case, trials=how, rves=rves, peak_pss_mb=peak, processes=most,
+                                 seconds=seconds, peak_mb_per_rve=peak / rves))
+                print(f"{case}, {how} trials: {rves} RVEs, peak {peak:.0f} MB over {most} processes "
+                      f"({peak / rves:.2f} MB per RVE), {seconds:.0f} s", flush=True)
+            (na, pa), (nb, pb) = measured
+            slope = (pb - pa) / (nb - na)
+            summary.append(dict(case=case, trials=how, slope_mb_per_rve=slope, intercept_mb=pa - slope * na))
+            print(f"{case}, {how} trials: {slope:.2f} MB per further RVE, {pa - slope * na:.0f} MB besides the RVEs",
+                  flush=True)
+    done = {(r["case"], r["trials"]) for r in summary}
+    for name, new in (("memory_per_rve.csv", rows), ("memory_per_rve_summary.csv", summary)):
+        old = read_rows(name) if os.path.exists(os.path.join(RESULTS, name)) else []
+        kept = [r for r in old if (r["case"], r.get("trials") or "fork") not in done]
+        columns = list(new[0]) if new else list(old[0])
+        write_rows(name, [{c: dict(r, trials=r.get("trials") or "fork").get(c) for c in columns} for r in kept + new])
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or list(CASES))
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("cases", nargs="*", metavar="CASE", help=f"of {', '.join(CASES)} (default: all)")
+    ap.add_argument("--trials", nargs="+", default=["fork"], choices=["fork", "restore", "compact"])
+    args = ap.parse_args()
+    if set(args.cases) - set(CASES):
+        ap.error(f"unknown case(s) {', '.join(sorted(set(args.cases) - set(CASES)))}; known: {', '.join(CASES)}")
+    main(args.cases or list(CASES), args.trials)
