@@ -163,7 +163,7 @@ def plot(iters, steps, mapped, path):
                  label=f"RVEs {'breaking bonds' if name == 'breaking' else 'keeping them'} in the step")
     ax2.axhline(1, color="k", lw=0.5)
     ax2.axhline(0, color="k", lw=0.5, ls=":")
-    ax2.set_ylim(-3, 3)
+    ax2.set_ylim(-0.6, 1.6)
     ax2.set_xlabel("axial strain (%) (+ iteration / 100)")
     ax2.set_ylabel("secant / tangent, median over RVEs")
     ax2.set_title("per Newton iteration", fontsize=9)
