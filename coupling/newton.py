@@ -64,6 +64,10 @@ class NewtonOptions:
     # the first correction of a steadily driven step is relaxed by the first Aitken factor of the step before,
     # clipped to [1, carry_relaxation] (0: off, every step's first correction unrelaxed; see first_relaxation)
     carry_relaxation: float = 0.0
+    # each Gauss point's tangent scaled by the secant of its RVE's last two answers in the (sub)step, relative to
+    # the tangent that predicted it, clipped to [secant_floor, 1] (0: off, the RVEs' tangents as they are;
+    # coupling.voigt.secant_scale): a tangent that knows where an RVE softens (bonds breaking)
+    secant_floor: float = 0.0
 
 
 def continue_after(continuation):

@@ -15,7 +15,7 @@ from coupling.newton import NewtonOptions, continue_after
 # the options a resumed run may change (given on the --resume command line): the Newton loop's tolerances and the
 # checkpoint cadence, which change how the steps are solved and saved, not the problem
 TOLERANCES = ("rtol", "utol", "floor_factor", "branch_distance", "extrapolation", "carry_relaxation", "max_iter",
-              "max_cuts")
+              "max_cuts", "secant_tangent")
 RETUNABLE = TOLERANCES + ("checkpoint_every", "checkpoint_minutes", "keep_checkpoints")
 
 # Load steps and DEM rates beyond these are refused as likely typos, unless ALLOW_LARGE_STEPS is given: the method is
@@ -146,6 +146,10 @@ def add_common_options(ap, steps, strain, mesh, particles, rtol=1e-3, dim=2):
     advanced.add_argument("--carry-relaxation", type=float, default=NewtonOptions.carry_relaxation,
                     help="relax the first correction of a steadily driven step by the first Aitken factor of the "
                          "step before, clipped to [1, this] (0: off)")
+    advanced.add_argument("--secant-tangent", type=float, default=NewtonOptions.secant_floor, metavar="FLOOR",
+                    help="scale each Gauss point's tangent by how much softer its RVE's last answer was than the "
+                         "tangent predicted, clipped to [FLOOR, 1] (0: off; for bonded RVEs, whose tangent is "
+                         "too stiff where bonds break)")
     advanced.add_argument("--floor-factor", type=float, default=NewtonOptions.floor_factor,
                     help="accept a step whose residual stalled (its RVEs' noise floor: < 20 %% reduction by an "
                          "iteration, correction below --utol) if it is below this x --rtol (0: never)")
@@ -245,6 +249,7 @@ def run_objects(args):
                            branch_distance=getattr(args, "branch_distance", NewtonOptions.branch_distance),
                            extrapolation=getattr(args, "extrapolation", NewtonOptions.extrapolation),
                            carry_relaxation=getattr(args, "carry_relaxation", NewtonOptions.carry_relaxation),
+                           secant_floor=getattr(args, "secant_tangent", NewtonOptions.secant_floor),
                            continuation=getattr(args, "continuation", "off"))
     outputs = Outputs(folder=args.out, overwrite=args.overwrite, micro=args.micro, render=getattr(args, "render", True),
                       checkpoint_every=args.checkpoint_every, checkpoint_minutes=args.checkpoint_minutes,
@@ -372,6 +377,8 @@ def _check(args, increments=None):
         bad("--carry-relaxation", f"must be 0 (off) or in [1, 5] (Aitken's own clip), got {carry}")
     if continuing and special:
         bad("--continuation", "continued evaluations need --tangent eq5 and no --relax")
+    if not 0 <= getattr(args, "secant_tangent", 0.0) < 1:
+        bad("--secant-tangent", f"must be 0 (off) or in (0, 1), got {args.secant_tangent}")
     if getattr(args, "floor_factor", 0.0) < 0:
         bad("--floor-factor", f"must be 0 (off) or positive, got {args.floor_factor}")
     if args.steps < 1:

@@ -164,6 +164,18 @@ class MultiscaleSolver(Measures):
         self.dirichlet.set(fraction)
         self.du.x.array[:] = 0.0
         self.set_material(self.stress_conv, self.tangent_conv)
+        self._answered = None  # (strain, stress, tangent, scale) of the (sub)step's last answer (secant_floor)
+
+    def _secant_tangent(self, dH, stress, tangent):
+        """The RVEs' tangents scaled, per Gauss point, by how much softer than the tangent before the answer
+        was (``options.secant_floor``; voigt.secant_scale), from the (sub)step's last answer or its converged
+        state; the unscaled tangent is what is kept and converged."""
+        strain = voigt.gradient_strain(dH)
+        last = self._answered or (np.zeros_like(strain), self.stress_conv, self.tangent_conv, np.ones(len(strain)))
+        scale = voigt.secant_scale(strain - last[0], stress - last[1], last[2], stress, self.options.secant_floor,
+                                   last[3])
+        self._answered = (strain, stress, tangent, scale)
+        return scale[:, None, None] * tangent
 
     def predictor_weights(self, fraction):
         """(w1, w2): the predictor of the (sub)step ``fraction`` is w1 du_prev + w2 du_prev2 (the last two
@@ -258,7 +270,8 @@ class MultiscaleSolver(Measures):
         except Exception:
             self.farm.revert()
             raise
-        self.set_material(stress, tangent, dH)
+        self.set_material(stress, self._secant_tangent(dH, stress, tangent) if self.options.secant_floor > 0
+                          else tangent, dH)
         for observer in self.observers:
             observer.evaluation(self, dH, stress, tangent, info, continued)
         self._trial = (stress, tangent)

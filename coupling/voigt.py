@@ -91,3 +91,23 @@ def floored_tangent(tangent, floor):
         if np.any(lift > 0):
             tangent = tangent + lift[:, None, None] * np.eye(tangent.shape[-1])
     return tangent
+
+
+def gradient_strain(dH):
+    """Small-strain Voigt strains (engineering shears) of displacement-gradient increments ``dH`` (n, dim, dim)."""
+    dH = np.asarray(dH, dtype=float)
+    dim = dH.shape[-1]
+    pairs = PAIRS[dim]
+    return np.stack([dH[:, i, j] if i == j else dH[:, i, j] + dH[:, j, i] for i, j in pairs], axis=1)
+
+
+def secant_scale(d_strain, d_stress, tangent, stress, floor, previous):
+    """Per Gauss point, how much softer than ``tangent`` (n, k, k) its RVE answered: the stress change
+    ``d_stress`` (n, k) projected on the change the tangent predicted for ``d_strain`` (n, k), over that
+    prediction's size squared, clipped to [floor, 1].  Where the prediction is below 1e-3 x |``stress``| (an
+    iterate that hardly moved: its ratio is noise) the ``previous`` scale (n,) is kept."""
+    pred = np.einsum("nij,nj->ni", tangent, d_strain)
+    size2 = np.sum(pred * pred, axis=1)
+    judged = size2 > (1e-3 * np.linalg.norm(stress, axis=1)) ** 2
+    ratio = np.where(judged, np.sum(d_stress * pred, axis=1) / np.where(judged, size2, 1.0), previous)
+    return np.clip(ratio, floor, 1.0)

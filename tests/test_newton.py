@@ -148,3 +148,22 @@ def test_a_cut_u_p_step_integrates_its_own_share_of_time():
     p_uncut, p_cut = np.array(uncut["pressures"])[1::2], np.array(cut["pressures"])
     assert np.abs(p_cut - p_uncut).max() < 1e-9 * r["uncut"]["p0"]
     assert p_cut[-1].min() < 0.9 * r["uncut"]["p0"]  # the flow has drained part of the column
+
+
+def test_the_secant_scale_is_how_much_softer_the_answer_was():
+    """coupling.voigt.secant_scale against closed forms: an answer at 0.3 x the tangent's prediction gives 0.3,
+    a stiffer one 1 (never stiffer than the RVE's tangent), one against the prediction the floor, a change too
+    small to judge keeps the previous scale; the strain of a displacement gradient has engineering shears."""
+    from coupling import voigt
+    C = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 0.5]]) * 1e8
+    tangent = np.repeat(C[None], 4, axis=0)
+    d_strain = np.array([[1e-4, -2e-4, 3e-4]] * 3 + [[1e-12, 0.0, 0.0]])
+    pred = d_strain @ C.T
+    d_stress = np.stack([0.3 * pred[0], 2.0 * pred[1], -0.5 * pred[2], 0.3 * pred[3]])
+    stress = np.full((4, 3), -1e5)
+    scale = voigt.secant_scale(d_strain, d_stress, tangent, stress, 0.05, np.array([1.0, 1.0, 1.0, 0.4]))
+    assert np.allclose(scale, [0.3, 1.0, 0.05, 0.4], rtol=1e-12)
+    dH = np.array([[[1.0, 2.0], [3.0, 4.0]]])
+    assert np.allclose(voigt.gradient_strain(dH), [[1.0, 4.0, 5.0]])
+    dH3 = np.arange(9.0).reshape(1, 3, 3)
+    assert np.allclose(voigt.gradient_strain(dH3), [[0.0, 4.0, 8.0, 12.0, 8.0, 4.0]])  # xx yy zz yz xz xy
