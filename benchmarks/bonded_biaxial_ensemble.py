@@ -11,8 +11,10 @@ pure-DEM q/p; the specimens' mean and standard deviation; and whether each packi
 range the other packings' specimens span (widened by their standard deviation), past the peak.
 
 Writes benchmarks/results/bonded_biaxial_ensemble.csv (per strain level: the ensemble), _runs.csv (per seed),
-_levels.csv (per seed and strain level) and bonded_biaxial_ensemble.png.
+_levels.csv (per seed and strain level) and bonded_biaxial_ensemble.png; with ``--options "..."`` (a variant of
+the command) ``--name N`` gives the files N*.
 Usage: scripts/py benchmarks/bonded_biaxial_ensemble.py [--seeds 3] [--reuse SEED=DIR ...] [--keep] [--work DIR]
+       [--options "OPTS"] [--name N]
        [--plot-only]  (about 8 min a packing; --keep: packings already in the committed CSVs are not run again)
 """
 import argparse
@@ -41,7 +43,7 @@ def band_ratio(out):
     return float(d.max() / np.median(d))
 
 
-def run_seed(seed, work, done=None):
+def run_seed(seed, work, done=None, extra=()):
     """One packing: (its run's row, its rows of q/p at the strain levels); ``done``: the output folder of the
     same command run before (its log's error line, if any, says how it ended)."""
     from yade_rve.file_io import read_csv
@@ -53,7 +55,7 @@ def run_seed(seed, work, done=None):
         ended = 0 if os.path.exists(os.path.join(done, "timing.json")) else 3
         row.update(bonded_runs.summary(done, ended, log.replace("error:", "\nerror:")))
     else:
-        row.update(bonded_runs.run("biaxial.py", out, [*COMMAND, "--seed", str(seed),
+        row.update(bonded_runs.run("biaxial.py", out, [*COMMAND, *extra, "--seed", str(seed),
                                                        *bonded_runs.material_options(STRENGTH, work)]))
     if os.path.exists(os.path.join(out, "fields.xdmf")) and row.get("last_strain"):
         row["band_ratio"] = band_ratio(out)
@@ -78,8 +80,8 @@ def summarise(runs, rows):
             continue
         sp = np.array([float(at[s]["specimen_qp"]) for s in seeds])
         level = dict(axial_strain=float(e), past_peak=bool(e > peak), specimen_mean=float(sp.mean()),
-                     specimen_sd=float(sp.std(ddof=1)), dem_mean=float(np.mean([float(at[s]["dem_qp"]) for s in seeds])))
-        for i, s in enumerate(seeds):
+                     specimen_sd=float(sp.std(ddof=1)) if len(sp) > 1 else float("nan"), dem_mean=float(np.mean([float(at[s]["dem_qp"]) for s in seeds])))
+        for i, s in enumerate(seeds if len(seeds) > 1 else ()):  # (one packing: no others to lie within)
             others = np.delete(sp, i)
             w = others.std(ddof=1) if len(others) > 1 else 0.0
             level[f"seed{s}_within_others"] = bool(others.min() - w <= sp[i] <= others.max() + w)
@@ -115,29 +117,32 @@ def main():
     ap.add_argument("--keep", action="store_true",
                     help="keep the packings the committed CSVs hold and run only the others")
     ap.add_argument("--work", help="folder for the runs (kept); default a temporary one")
+    ap.add_argument("--options", default="", help="more options of the command (a variant), in one string")
+    ap.add_argument("--name", default="bonded_biaxial_ensemble", help="the results' file names")
     args = ap.parse_args()
+    name = args.name
     reuse = {int(k): v for k, v in (r.split("=", 1) for r in args.reuse)}
     if args.plot_only:
-        runs, rows = read_rows("bonded_biaxial_ensemble_runs.csv"), read_rows("bonded_biaxial_ensemble_levels.csv")
+        runs, rows = read_rows(f"{name}_runs.csv"), read_rows(f"{name}_levels.csv")
     else:
         runs, rows = [], []
         if args.keep:
-            runs, rows = read_rows("bonded_biaxial_ensemble_runs.csv"), read_rows("bonded_biaxial_ensemble_levels.csv")
+            runs, rows = read_rows(f"{name}_runs.csv"), read_rows(f"{name}_levels.csv")
         kept = {int(r["seed"]) for r in runs}
         with tempfile.TemporaryDirectory() as scratch:
             work = args.work or scratch
             for seed in (s for s in range(1, args.seeds + 1) if s not in kept):
-                run, levels = run_seed(seed, work, reuse.get(seed))
+                run, levels = run_seed(seed, work, reuse.get(seed), args.options.split())
                 runs.append(run)
                 rows += levels
-                write_rows("bonded_biaxial_ensemble_runs.csv", runs)
-                write_rows("bonded_biaxial_ensemble_levels.csv", rows)
+                write_rows(f"{name}_runs.csv", runs)
+                write_rows(f"{name}_levels.csv", rows)
     summary = summarise(runs, rows)
-    write_rows("bonded_biaxial_ensemble.csv", summary)
+    write_rows(f"{name}.csv", summary)
     for level in summary:
         if level["past_peak"]:
             print(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in level.items()))
-    plot(runs, rows, "bonded_biaxial_ensemble.png")
+    plot(runs, rows, f"{name}.png")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ so the copy-on-write forks count only what they copied) of every process in the 
 (the rank, its YADE workers, their fork trials, their renderers), summed; the peak of that sum over the run.
 The slope between the two meshes, (peak_b - peak_a) / (RVEs_b - RVEs_a), is the memory each further RVE
 costs, trials included; the intercept is what the run needs besides its RVEs (Python, dolfinx, YADE's
-imports in each worker).  A first run of the smaller mesh prepares the RVE (cached) and compiles the forms,
+imports in each worker).  Where a peak does not come from the RVEs (the outputs after the last step), that
+slope hides them: the same slope of the workers' own peak (the processes holding the RVEs) is written beside it.  A first run of the smaller mesh prepares the RVE (cached) and compiles the forms,
 outside the measurement.
 
 Writes benchmarks/results/memory_per_rve.csv (one row per run) and memory_per_rve_summary.csv (per case and
@@ -39,22 +40,36 @@ CASES = {
 SAMPLE_SECONDS = 0.1
 
 
-def peak_of(cmd):
-    """(peak MB of the summed Pss of ``cmd``'s process tree, the most processes seen at once, wall seconds)."""
+def is_worker(pid):
+    """True for a YADE worker process (``python -m yade_rve worker``: the holders of the RVEs and their forks)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return b"yade_rve\0worker" in f.read()
+    except OSError:
+        return False
+
+
+def peak_of(cmd, workers=False):
+    """(peak MB of the summed Pss of ``cmd``'s process tree, the most processes seen at once, wall seconds); with
+    ``workers`` also the peak of the workers' part of that sum (the processes that hold the RVEs: is_worker)."""
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    peak, most, t0 = [0.0], [0], time.perf_counter()
+    peak, most, in_workers, t0 = [0.0], [0], [0.0], time.perf_counter()
     log = []
     reader = threading.Thread(target=lambda: log.extend(p.stdout), daemon=True)
     reader.start()
     while p.poll() is None:
         pids = process_tree(p.pid)
-        peak[0] = max(peak[0], sum(rollup_mb(q, "Pss") for q in pids))
+        pss = {q: rollup_mb(q, "Pss") for q in pids}
+        peak[0] = max(peak[0], sum(pss.values()))
+        if workers:
+            in_workers[0] = max(in_workers[0], sum(v for q, v in pss.items() if is_worker(q)))
         most[0] = max(most[0], len(pids))
         time.sleep(SAMPLE_SECONDS)
     reader.join()
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{''.join(log)[-3000:]}")
-    return peak[0], most[0], time.perf_counter() - t0
+    found = (peak[0], most[0], time.perf_counter() - t0)
+    return found + (in_workers[0],) if workers else found
 
 
 def main(cases, trials):
@@ -69,17 +84,18 @@ def main(cases, trials):
                            "--overwrite", *opts, *mesh, "--no-reference", "--trials", how]
                     if i == 0:  # the RVE prepared (cached) and the forms compiled before anything is measured
                         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-                    peak, most, seconds = peak_of(cmd)
-                measured.append((rves, peak))
+                    peak, most, seconds, held = peak_of(cmd, workers=True)
+                measured.append((rves, peak, held))
                 rows.append(dict(case=case, trials=how, rves=rves, peak_pss_mb=peak, processes=most,
-                                 seconds=seconds, peak_mb_per_rve=peak / rves))
+                                 seconds=seconds, peak_mb_per_rve=peak / rves, workers_peak_pss_mb=held))
                 print(f"{case}, {how} trials: {rves} RVEs, peak {peak:.0f} MB over {most} processes "
                       f"({peak / rves:.2f} MB per RVE), {seconds:.0f} s", flush=True)
-            (na, pa), (nb, pb) = measured
-            slope = (pb - pa) / (nb - na)
-            summary.append(dict(case=case, trials=how, slope_mb_per_rve=slope, intercept_mb=pa - slope * na))
-            print(f"{case}, {how} trials: {slope:.2f} MB per further RVE, {pa - slope * na:.0f} MB besides the RVEs",
-                  flush=True)
+            (na, pa, wa), (nb, pb, wb) = measured
+            slope, in_workers = (pb - pa) / (nb - na), (wb - wa) / (nb - na)
+            summary.append(dict(case=case, trials=how, slope_mb_per_rve=slope, intercept_mb=pa - slope * na,
+                                workers_slope_mb_per_rve=in_workers))
+            print(f"{case}, {how} trials: {slope:.2f} MB per further RVE ({in_workers:.2f} in the workers' peak), "
+                  f"{pa - slope * na:.0f} MB besides the RVEs", flush=True)
     done = {(r["case"], r["trials"]) for r in summary}
     for name, new in (("memory_per_rve.csv", rows), ("memory_per_rve_summary.csv", summary)):
         old = read_rows(name) if os.path.exists(os.path.join(RESULTS, name)) else []

@@ -3,7 +3,8 @@
 For each case, the whole command a user runs (``scripts/py demos/<demo>.py`` with its quick defaults: the
 checkpoints, micro output and pictures; the pure-DEM reference off, as it does not depend on the trials) with
 ``--trials fork`` (the default), ``restore`` and ``compact``, one after the other in one run: wall seconds, the
-peak proportional set size of the command's process tree (memory_per_rve.peak_of: sampled every 0.1 s), DEM work
+peak proportional set size of the command's process tree and of its workers (memory_per_rve.peak_of: sampled every
+0.1 s), DEM work
 per step, and the largest relative difference of the response from the fork run's (the three must agree).
 
 Writes benchmarks/results/trials_cost.csv and trials_cost.png.
@@ -42,14 +43,16 @@ def main(cases):
             responses = {}
             for how in TRIALS:
                 out = os.path.join(tmp, how)
-                peak, most, seconds = peak_of([PY, os.path.join(ROOT, "demos", CASES[case]), "--out", out,
-                                               "--no-reference", "--trials", how])
+                peak, most, seconds, held = peak_of([PY, os.path.join(ROOT, "demos", CASES[case]), "--out", out,
+                                                     "--no-reference", "--trials", how], workers=True)
                 responses[how] = read_csv(os.path.join(out, "response.csv"))
-                row = dict(case=case, trials=how, seconds=seconds, peak_pss_mb=peak, processes=most,
+                row = dict(case=case, trials=how, seconds=seconds, peak_pss_mb=peak, workers_peak_pss_mb=held,
+                           processes=most,
                            dem_work_per_step=float(responses[how]["dem_work"][1:].mean()),
                            difference_from_fork=largest_difference(responses["fork"], responses[how]))
                 base = next(r for r in rows if r["case"] == case and r["trials"] == "fork") if how != "fork" else row
-                row.update(time_over_fork=seconds / base["seconds"], memory_over_fork=peak / base["peak_pss_mb"])
+                row.update(time_over_fork=seconds / base["seconds"], memory_over_fork=peak / base["peak_pss_mb"],
+                           workers_memory_over_fork=held / base["workers_peak_pss_mb"])
                 rows.append(row)
                 print(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
                       flush=True)
@@ -64,7 +67,7 @@ def plot(rows, path):
     cases = list(dict.fromkeys(r["case"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.4))
     for ax, key, label in ((axes[0], "time_over_fork", "wall time / fork's"),
-                           (axes[1], "memory_over_fork", "peak memory / fork's")):
+                           (axes[1], "workers_memory_over_fork", "workers' peak memory / fork's")):
         for i, case in enumerate(cases):
             mine = [r for r in rows if r["case"] == case]
             ax.bar(np.arange(len(mine)) + 0.4 * i, [r[key] for r in mine], width=0.38, label=case)
