@@ -271,10 +271,12 @@ def test_batch_backend_matches_persistent(tmp_path, cache, dim):
 
 
 @pytest.mark.slow
-def test_single_element_matches_pure_dem(tmp_path, cache):
+@pytest.mark.parametrize("opts", [[], ["--secant-tangent", "0.1"]], ids=["default", "secant"])
+def test_single_element_matches_pure_dem(tmp_path, cache, opts):
     """The floor: to 3 % axial strain, past the peak, q/p RMS <= 2 % and volumetric strain within 0.1 %
-    of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero)."""
-    log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3")
+    of the independent pure-DEM biaxial run of the same 400-disc RVE (shear stress servoed to zero); also with the
+    secant-scaled tangent (--secant-tangent, off by default: it changes the iterations, not the answer's floor)."""
+    log = demo("single_element.py", tmp_path / "se", "--steps", "30", "--strain-per-step", "1e-3", *opts)
     ms, ref = read_csv(tmp_path / "se" / "response.csv"), read_csv(tmp_path / "se" / "reference.csv")
     from coupling.comparisons.biaxial import deviations
     rms, dev_ev = deviations(ms, ref)
@@ -290,6 +292,7 @@ def test_single_element_matches_pure_dem(tmp_path, cache):
                                        (["--branch-distance", "0"], "--branch-distance"),
                                        (["--extrapolation", "1.5"], "--extrapolation"),
                                        (["--carry-relaxation", "0.5"], "--carry-relaxation"),
+                                       (["--secant-tangent", "1.5"], "--secant-tangent"),
                                        (["--rt", "1e-3"], "--rt"), (["--pap"], "--pap")])
 def test_bad_options_exit_2_naming_the_input(tmp_path, opts, name):
     p = subprocess.run([PY, str(ROOT / "demos" / "biaxial.py"), "--out", str(tmp_path / "o"), *opts],
