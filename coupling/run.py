@@ -115,6 +115,11 @@ def run_problem(specimen, steps, rves, farm, newton, outputs, title, resume, obs
     initial_rves = {}  # the Gauss points' RVE files, kept by farm_factory for the initial micro state
 
     def farm_factory(gps):
+        if farm.backend == "persistent":  # before the workers load: a run too large to hold stops here
+            from coupling.rve_files import rve_summary
+            every = [*files, *sum((zones or {}).values(), [])]
+            particles = max(int(rve_summary(f).get("particles", 0)) for f in every)
+            trial_memory.check_holding(len(gps), particles, specimen.dim, farm.trials, comm)
         if resume:
             states = checkpoint.state_files(resume[1], gps)
         else:

@@ -244,10 +244,11 @@ def test_failure_after_an_accepted_sub_step_resumes_from_the_step_before(tmp_pat
 
 def test_a_run_too_large_for_fork_trials_stops_before_its_first_step(tmp_path, cache):
     """Fork trials copy the workers' RVE memory while an evaluation runs (coupling.farms.trial_memory).  With less memory
-    available than one copy (FEMXDEM_MEMORY_AVAILABLE_MB = 1 stands in for a full machine) the run stops once
-    the workers hold their RVEs, before step 1: exit 2, naming --trials restore, no response written.  With
-    --trials restore (no copies) the same run completes."""
-    env = dict(ENV, FEMXDEM_MEMORY_AVAILABLE_MB="1")
+    available than one copy (FEMXDEM_MEMORY_AVAILABLE_MB = 2 stands in for a full machine; holding the four 60-disc
+    RVEs is expected to take about 1 MB, which passes) the run stops once the workers hold their RVEs, before step 1:
+    exit 2, naming --trials restore, no response written.  With --trials restore (no copies) the same run
+    completes."""
+    env = dict(ENV, FEMXDEM_MEMORY_AVAILABLE_MB="2")
     cmd = [PY, str(ROOT / "demos" / "single_element.py"), *SHORT]
     p = subprocess.run(cmd + ["--out", str(tmp_path / "fork")], env=env, capture_output=True, text=True,
                        timeout=300)
@@ -257,3 +258,19 @@ def test_a_run_too_large_for_fork_trials_stops_before_its_first_step(tmp_path, c
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     assert len(read_csv(tmp_path / "restore" / "response.csv")["step"]) == 4
+
+
+def test_a_run_too_large_to_hold_stops_before_its_workers_load(tmp_path, cache):
+    """Holding 512 RVEs of 100 discs as live scenes takes about 190 MB (coupling.farms.trial_memory.holding_mb); with
+    50 MB available the run stops before its workers start: exit 2, naming --trials compact, no response written.
+    With --trials compact (compressed strings only) the same run completes its step."""
+    env = dict(ENV, FEMXDEM_MEMORY_AVAILABLE_MB="50")
+    cmd = [PY, str(ROOT / "demos" / "biaxial.py"), "--mesh", "8", "16", "--steps", "1", "--no-reference", "--no-micro",
+           "--no-render", "--checkpoint-every", "0"]
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "fork")], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "--trials compact" in p.stderr and "while they load" in p.stderr, p.stderr
+    assert not (tmp_path / "fork" / "response.csv").exists() and "load step 1" not in p.stdout
+    p = subprocess.run(cmd + ["--out", str(tmp_path / "compact"), "--trials", "compact"], env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert len(read_csv(tmp_path / "compact" / "response.csv")["step"]) == 2

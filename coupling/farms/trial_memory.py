@@ -12,6 +12,10 @@ import os
 import sys
 
 COPY_SHARE = 0.85  # of the holder's private memory, copied by one fork trial (above an RVE's own share)
+# MB per particle that a worker holds for an RVE, by dimension (benchmarks/rve_state_costs.py: a stepped live scene;
+# its scene string, which restore trials keep beside it): what check_holding expects before the workers load
+LIVE_MB_PER_PARTICLE = {2: 1.48 / 400, 3: 4.54 / 1000}
+STRING_MB_PER_PARTICLE = {2: 0.37 / 400, 3: 1.21 / 1000}
 
 
 def available_mb():
@@ -64,6 +68,37 @@ def trial_need_mb(farm):
     ``farm``; (0, 0) for a farm whose trials copy nothing."""
     copies = farm.trial_copies() if hasattr(farm, "trial_copies") else 0
     return (COPY_SHARE * farm.held_mb() if copies else 0.0), copies
+
+
+def holding_mb(rves, particles, dim, trials):
+    """MB that persistent workers will hold for ``rves`` RVEs of ``particles`` particles (``dim`` 2 or 3) with
+    ``trials``: a live scene each (and its string with restore trials); 0 with compact trials, which hold only
+    compressed strings (about a third of a live scene in 3D, measured in benchmarks/memory_per_rve.py)."""
+    if trials == "compact":
+        return 0.0
+    per = LIVE_MB_PER_PARTICLE[dim] + (STRING_MB_PER_PARTICLE[dim] if trials == "restore" else 0.0)
+    return rves * particles * per
+
+
+def check_holding(rves, particles, dim, trials, comm):
+    """Stop the run (SystemExit 2, every rank, the message once per node) before the workers load their RVEs if
+    holding this rank's ``rves`` RVEs, summed over the node's ranks (holding_mb), exceeds the memory available there:
+    the workers would otherwise be killed while they load (the 3D paper run with fork trials on a workstation)."""
+    from mpi4py import MPI
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    need = node.allreduce(holding_mb(rves, particles, dim, trials), op=MPI.SUM)
+    avail = node.bcast(available_mb() if node.rank == 0 else None, root=0)
+    first_on_node = node.rank == 0
+    node.Free()
+    short = avail is not None and need > avail
+    if comm.allreduce(short, op=MPI.LOR):
+        if short and first_on_node:
+            print(f"error: holding the RVEs as live YADE scenes ({trials} trials) needs about {_size(need)} on this "
+                  f"node, but {_size(avail)} is available: the workers would be killed while they load them. Use "
+                  "--trials compact (only compressed scene strings, about a quarter of that; slower per evaluation), "
+                  "fewer RVEs, or more nodes (mpirun); FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes",
+                  file=sys.stderr, flush=True)
+        raise SystemExit(2)
 
 
 def check_trials(farm, comm):
