@@ -1,4 +1,5 @@
-"""Will the RVEs' trials fit in memory?  Checked once the workers hold their RVEs, before the first load step.
+"""Will the RVEs and their trials fit in memory?  Holding them (live scenes, :func:`check_holding`) is checked before
+the workers load them; the trials' copies once the workers hold them, before the first load step.
 
 A fork trial (``--trials fork``, the default) runs in a fork of the process that holds the converged RVEs,
 and its DEM steps copy the pages they write, a share of the holder's private memory that grows with the RVEs
