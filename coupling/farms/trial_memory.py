@@ -81,25 +81,33 @@ def holding_mb(rves, particles, dim, trials):
     return rves * particles * per
 
 
+def _stop_if_short(mine, comm, message):
+    """Stop the run (SystemExit 2 on every rank) if the node sums of this rank's ``mine`` ({name: (MB, MPI op)},
+    "need" the MB that must fit; MPI's shared-memory split) exceed the memory available there; ``message(sums,
+    available)`` is printed once per node that is short."""
+    from mpi4py import MPI
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    sums = {k: node.allreduce(v, op=op) for k, (v, op) in mine.items()}
+    avail = node.bcast(available_mb() if node.rank == 0 else None, root=0)
+    first_on_node = node.rank == 0
+    node.Free()
+    short = avail is not None and sums["need"] > avail
+    if comm.allreduce(short, op=MPI.LOR):
+        if short and first_on_node:
+            print(message(sums, avail), file=sys.stderr, flush=True)
+        raise SystemExit(2)
+
+
 def check_holding(rves, particles, dim, trials, comm):
     """Stop the run (SystemExit 2, every rank, the message once per node) before the workers load their RVEs if
     holding this rank's ``rves`` RVEs, summed over the node's ranks (holding_mb), exceeds the memory available there:
     the workers would otherwise be killed while they load (the 3D paper run with fork trials on a workstation)."""
     from mpi4py import MPI
-    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-    need = node.allreduce(holding_mb(rves, particles, dim, trials), op=MPI.SUM)
-    avail = node.bcast(available_mb() if node.rank == 0 else None, root=0)
-    first_on_node = node.rank == 0
-    node.Free()
-    short = avail is not None and need > avail
-    if comm.allreduce(short, op=MPI.LOR):
-        if short and first_on_node:
-            print(f"error: holding the RVEs as live YADE scenes ({trials} trials) needs about {_size(need)} on this "
-                  f"node, but {_size(avail)} is available: the workers would be killed while they load them. Use "
-                  "--trials compact (only compressed scene strings, about a quarter of that; slower per evaluation), "
-                  "fewer RVEs, or more nodes (mpirun); FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes",
-                  file=sys.stderr, flush=True)
-        raise SystemExit(2)
+    _stop_if_short(dict(need=(holding_mb(rves, particles, dim, trials), MPI.SUM)), comm, lambda sums, avail: (
+        f"error: holding the RVEs as live YADE scenes ({trials} trials) needs about {_size(sums['need'])} on this "
+        f"node, but {_size(avail)} is available: the workers would be killed while they load them. Use "
+        "--trials compact (only compressed scene strings, about a quarter of that; slower per evaluation), "
+        "fewer RVEs, or more nodes (mpirun); FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes"))
 
 
 def check_trials(farm, comm):
@@ -108,20 +116,12 @@ def check_trials(farm, comm):
     shared-memory split) exceed the memory available there."""
     from mpi4py import MPI
     one, copies = trial_need_mb(farm)
-    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-    need = node.allreduce(one * copies, op=MPI.SUM)
-    held = node.allreduce(one / COPY_SHARE if copies else 0.0, op=MPI.SUM)
-    copies = node.allreduce(copies, op=MPI.MAX)
-    avail = node.bcast(available_mb() if node.rank == 0 else None, root=0)
-    first_on_node = node.rank == 0
-    node.Free()
-    short = avail is not None and need > avail
-    if comm.allreduce(short, op=MPI.LOR):
-        if short and first_on_node:
-            print(f"error: the RVE trials need about {_size(need)} more on this node while an evaluation runs "
-                  f"({copies} copies of {COPY_SHARE:g} x the {_size(held)} the workers hold), but {_size(avail)} "
-                  "is available: the run would be killed at its first evaluation. Use --trials restore (no "
-                  "copies; about 11 ms more per RVE and evaluation), --trials compact (no live scene per RVE; "
-                  "slower still), fewer RVEs, or more nodes (mpirun); "
-                  "FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes", file=sys.stderr, flush=True)
-        raise SystemExit(2)
+    mine = dict(need=(one * copies, MPI.SUM), held=(one / COPY_SHARE if copies else 0.0, MPI.SUM),
+                copies=(copies, MPI.MAX))
+    _stop_if_short(mine, comm, lambda sums, avail: (
+        f"error: the RVE trials need about {_size(sums['need'])} more on this node while an evaluation runs "
+        f"({sums['copies']} copies of {COPY_SHARE:g} x the {_size(sums['held'])} the workers hold), but "
+        f"{_size(avail)} is available: the run would be killed at its first evaluation. Use --trials restore (no "
+        "copies; about 11 ms more per RVE and evaluation), --trials compact (no live scene per RVE; "
+        "slower still), fewer RVEs, or more nodes (mpirun); "
+        "FEMXDEM_MEMORY_AVAILABLE_MB sets the memory this check assumes"))
