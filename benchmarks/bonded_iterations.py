@@ -59,13 +59,17 @@ class IterationRecorder(Observer):
     def __init__(self):
         self.attempts, self.step_bonds, self.rows, self.wrapped = [], [], [], False
 
+    def _begin(self, solver, fraction):
+        """A (sub)step attempt of ``fraction`` begins, from the solver's converged stress and tangent."""
+        self.attempts.append(dict(step=solver.step_count + 1, fraction=float(fraction), evaluations=[],
+                                  base=(np.array(solver.stress_conv, dtype=float).reshape(solver.q.n, -1),
+                                        np.array(solver.tangent_conv, dtype=float).reshape(solver.q.n, 3, 3))))
+
     def _watch(self, solver):
         start = solver.start
 
         def watched(fraction):
-            self.attempts.append(dict(step=solver.step_count + 1, fraction=float(fraction), evaluations=[],
-                                      base=(np.array(solver.stress_conv, dtype=float).reshape(solver.q.n, -1),
-                                            np.array(solver.tangent_conv, dtype=float).reshape(solver.q.n, 3, 3))))
+            self._begin(solver, fraction)
             return start(fraction)
         solver.start = watched
         self.step_bonds.append(np.array(solver.micro["bonds"], dtype=float))
@@ -74,9 +78,7 @@ class IterationRecorder(Observer):
     def evaluation(self, solver, increments, stress, tangent, info, continued):
         if not self.wrapped:  # the first evaluation (the first step's predictor) precedes the first watched start
             self._watch(solver)
-            self.attempts.append(dict(step=1, fraction=1.0, evaluations=[], base=(
-                np.array(solver.stress_conv, dtype=float).reshape(solver.q.n, -1),
-                np.array(solver.tangent_conv, dtype=float).reshape(solver.q.n, 3, 3))))
+            self._begin(solver, 1.0)
         n = len(increments)
         self.attempts[-1]["evaluations"].append(dict(
             strain=strain_voigt(np.array(increments, dtype=float).reshape(n, 2, 2)), continued=bool(continued),
